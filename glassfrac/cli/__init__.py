@@ -1,0 +1,24 @@
+"""The ``glassfrac`` command line: one module per command, thin over the library."""
+
+from __future__ import annotations
+
+import click
+
+from ._common import GlassfracGroup
+from ._demo import demo_cmd
+from ._materials import materials_cmd
+from ._predict import infer_speed_cmd, predict_cmd
+
+__all__ = ["cli", "main"]
+
+
+@click.group(cls=GlassfracGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="glassfrac")
+def cli():
+    """glassfrac: break virtual glass the way real glass breaks."""
+
+
+for _command in (predict_cmd, infer_speed_cmd, materials_cmd, demo_cmd):
+    cli.add_command(_command)
+
+main = cli
