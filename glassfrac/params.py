@@ -69,6 +69,8 @@ class PatternParams(eqx.Module):
         ring_radius: radius of the first ring [m] (> 0).
         ring_growth: ratio of successive ring radii (> 1).
         ring_completeness: probability that each arc between two neighbouring cracks exists.
+        ring_spread: relative scatter of each ring's radius about ``r0 g**i`` (log-normal
+            standard deviation, >= 0); real rings are never exactly geometric.
     Impact and extent:
         impact: (x, y) of the impact in the pane frame [m].
         force_falloff: distance [m] over which fragment speed falls by e (0: only the hit
@@ -90,6 +92,7 @@ class PatternParams(eqx.Module):
     ring_radius: Any = 0.04
     ring_growth: Any = 1.6
     ring_completeness: Any = 0.7
+    ring_spread: Any = 0.05
     impact: Any = (0.0, 0.0)
     force_falloff: Any = 0.1
     terminate: Any = False
@@ -111,6 +114,7 @@ class PatternParams(eqx.Module):
             check(name, lambda v: 0 <= v < math.inf, ">= 0")
         check("branch_prob", lambda v: 0 <= v <= 1, "a probability in [0, 1]")
         check("ring_completeness", lambda v: 0 <= v <= 1, "a probability in [0, 1]")
+        check("ring_spread", lambda v: 0 <= v < 2, "in [0, 2)")
         check("branch_angle", lambda v: 0 <= v <= math.pi, "in [0, pi] rad (0 to 180 deg)")
         check("ring_radius", lambda v: v > 0 and math.isfinite(v), "> 0 m")
         check("ring_growth", lambda v: v > 1 and math.isfinite(v), "> 1",
@@ -275,6 +279,7 @@ def pattern_params(
         ring_radius=ring_radius,
         ring_growth=1.6,
         ring_completeness=0.7,
+        ring_spread=0.05,
         impact=(float(impact[0]), float(impact[1])),
         force_falloff=2.0 * ring_radius,
         terminate=False,

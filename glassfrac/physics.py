@@ -17,6 +17,7 @@ mean ``n`` and a dispersion ``r`` (variance ``n + n^2 / r``), which calibration 
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import equinox as eqx
@@ -128,6 +129,7 @@ def count_cdf(n, mean, dispersion):
     return jnp.where(n < 0, 0.0, betainc(dispersion, safe_n + 1.0, p))
 
 
+@jax.jit
 def count_quantile(q, mean, dispersion):
     """The smallest integer n with P(N <= n) >= q (integer-valued float array)."""
     q = jnp.asarray(q, dtype=jnp.result_type(float))
@@ -145,6 +147,7 @@ def count_quantile(q, mean, dispersion):
     return jax.lax.stop_gradient(hi)
 
 
+@functools.partial(jax.jit, static_argnames=("level",))
 def count_interval(mean, dispersion, level=0.9):
     """Central interval of the count holding at least ``level`` of its probability."""
     alpha = (1.0 - level) / 2.0
@@ -267,6 +270,7 @@ def _solve_mean(target, n, dispersion, upper_tail: bool):
     return jnp.exp(0.5 * (lo + hi))
 
 
+@functools.partial(jax.jit, static_argnames=("level",))
 def infer_speed(
     n_radial,
     material: Material,

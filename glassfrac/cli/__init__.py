@@ -6,6 +6,7 @@ import click
 
 from ._common import GlassfracGroup
 from ._demo import demo_cmd
+from ._generate import generate_cmd
 from ._materials import materials_cmd
 from ._predict import infer_speed_cmd, predict_cmd
 
@@ -18,7 +19,7 @@ def cli():
     """glassfrac: break virtual glass the way real glass breaks."""
 
 
-for _command in (predict_cmd, infer_speed_cmd, materials_cmd, demo_cmd):
+for _command in (predict_cmd, infer_speed_cmd, materials_cmd, generate_cmd, demo_cmd):
     cli.add_command(_command)
 
 main = cli

@@ -36,12 +36,14 @@ def rectangle(width: float, height: float) -> np.ndarray:
 
 @dataclasses.dataclass(frozen=True)
 class Crack:
-    """One crack: a polyline of ``points`` (n, 2) [m], its kind, impact index and depth."""
+    """One crack: a polyline of ``points`` (n, 2) [m], its kind, impact index, branch depth,
+    and for concentric cracks the index of their ring (-1 otherwise)."""
 
     kind: str
     impact: int
     depth: int
     points: np.ndarray
+    ring: int = -1
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -147,6 +149,7 @@ class CrackPattern:
                     "impact": int(c.impact),
                     "depth": int(c.depth),
                     "points": c.points.tolist(),
+                    **({"ring": int(c.ring)} if c.kind == "concentric" else {}),
                 }
                 for c in self.cracks
             ],
@@ -186,7 +189,8 @@ class CrackPattern:
             raise GlassfracError(f"{origin}: expected units 'm', got {units!r}")
         try:
             cracks = [
-                Crack(c["kind"], int(c.get("impact", 0)), int(c.get("depth", 0)), c["points"])
+                Crack(c["kind"], int(c.get("impact", 0)), int(c.get("depth", 0)), c["points"],
+                      int(c.get("ring", -1)))
                 for c in data["cracks"]
             ]
         except (KeyError, TypeError) as e:
