@@ -19,6 +19,9 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest
 
+gallery: $(STAMP)
+	$(PY) docs/gallery.py
+
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py
 

@@ -4,6 +4,8 @@ Public names are re-exported here; the modules follow the data flow of DESIGN.md
 """
 
 from ._errors import GlassfracError as GlassfracError
+from .calibrate._file import Calibration as Calibration
+from .calibrate._file import load_calibration as load_calibration
 from .materials import GlassfracWarning as GlassfracWarning
 from .materials import Material as Material
 from .materials import get_material as get_material
@@ -26,6 +28,9 @@ from .physics import predict as predict
 from .physics import speed_for_count as speed_for_count
 from .physics import v_star as v_star
 from .physics import wave_speed as wave_speed
+from .params import Impactor as Impactor
+from .params import PatternParams as PatternParams
+from .params import pattern_params as pattern_params
 from .units import parse_quantity as parse_quantity
 
 __version__ = "0.1.0"

@@ -88,7 +88,151 @@ def predictions_section(outdir: Path) -> str:
     ])
 
 
-SECTIONS: list[Callable[[Path], str]] = [predictions_section]
+def pattern_section(outdir: Path) -> str:
+    """A crack pattern from physics: a baseball at 10 m/s on a 1 m x 1 m x 4 mm window."""
+    import jax.random as jr
+
+    from .materials import get_material
+    from .params import pattern_params
+    from .pattern import generate
+
+    key_params, key_pattern = jr.split(jr.key(0))
+    params = pattern_params(get_material("soda-lime"), 4e-3, 10.0, key=key_params)
+    pattern = generate(params, key=key_pattern)
+    for name in ("pattern.json", "pattern.svg", "pattern.png"):
+        pattern.save(outdir / name)
+    counts = {k: pattern.count(k) for k in ("radial", "branch", "concentric")}
+    click.echo(f"pattern: {counts['radial']} radials, {counts['branch']} branches, "
+               f"{counts['concentric']} ring arcs", err=True)
+    return "\n".join([
+        "## Crack pattern",
+        "",
+        f"A baseball (145 g, 74 mm) at 10 m/s on a 1 m x 1 m x 4 mm soda-lime window, every "
+        f"control from physics (`glassfrac.pattern_params`, seed 0): {counts['radial']} radial "
+        f"cracks drawn from the count distribution, {counts['branch']} branches "
+        f"(p = {float(params.branch_prob):.2f} per step), {counts['concentric']} ring arcs on "
+        f"{int(params.n_rings)} rings from r0 = {float(params.ring_radius) * 100:.1f} cm "
+        "(the bending zone at the end of contact).",
+        "",
+        "![pattern](pattern.png)",
+        "",
+        "Files: `pattern.json` (the exchange format), `pattern.svg`.",
+    ])
+
+
+def photo_section(outdir: Path) -> str:
+    """A generated pattern photographed by the renderer, measured, with its overlay."""
+    import cv2
+    import jax.random as jr
+
+    from .params import PatternParams
+    from .pattern import generate
+    from .photo import analyze, write_overlay
+    from .photo.synth import render_photo
+
+    from .pattern._generate import Capacity
+
+    # A small capacity compiles in a few seconds instead of the default one's ~40 s.
+    cap = Capacity(max_radials=12, max_steps=40, branch_slots=(16, 8), max_rings=2,
+                   max_arcs=24, arc_points=12)
+    pattern = generate(PatternParams(n_radial=11, n_rings=2), key=jr.PRNGKey(7), capacity=cap)
+    img, truth = render_photo(pattern, seed=7, level="medium", size=(600, 800))
+    cv2.imwrite(str(outdir / "photo.jpg"), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+    m = analyze(img, keep_debug=True)
+    write_overlay(m, outdir / "photo_overlay.png")
+    (outdir / "photo_analysis.json").write_text(json.dumps(m.to_dict(), indent=2))
+    click.echo(f"photo: {m.n_radial} radials measured, {truth['n_radial']} true", err=True)
+    return "\n".join([
+        "## Photo analysis",
+        "",
+        f"A generated pattern rendered as a medium-difficulty photograph: measured "
+        f"{m.n_radial} radial cracks (range {m.n_radial_interval[0]}-{m.n_radial_interval[1]})"
+        f" against {truth['n_radial']} true, {m.n_rings} rings found ({truth['n_rings']} true)."
+        if m.found else f"Not found: {m.reason}",
+        "",
+        "![photo](photo.jpg) ![overlay](photo_overlay.png)",
+        "",
+        "Data: `photo_analysis.json`.",
+    ])
+
+
+SECTIONS: list[Callable[[Path], str]] = [predictions_section, pattern_section]
+SECTIONS.append(photo_section)
+
+
+def scene_section(outdir: Path) -> str:
+    """The example scene (a ball through a framed window): contacts, fracture, MuJoCo, bake."""
+    from .scene import bake, load_scene, shatter
+
+    path = Path(__file__).resolve().parents[1] / "fixtures" / "scenes" / "window_ball.yaml"
+    if not path.is_file():
+        return "## Scene\n\nThe example scene (fixtures/scenes/window_ball.yaml) is not here."
+    scene = load_scene(path)
+    result = shatter(scene, seed=0, overrides={1: {"n_radial": 10, "n_rings": 3,
+                                                   "force_falloff": 0.02}},
+                     progress=lambda m: click.echo(f"scene: {m}", err=True))
+    out = outdir / "scene"
+    bake(result, out)
+    c = result.contacts[0]
+    n = sum(len(b.body_names) for b in result.broken)
+    return "\n".join([
+        "## Scene: a ball through a framed window",
+        "",
+        f"`fixtures/scenes/window_ball.yaml`, {scene.n_frames} frames at {scene.fps:g} fps. "
+        f"Contact {c.id} at frame {c.frame}: {c.other} hits {c.target} at "
+        f"{c.normal_speed:.3g} m/s (V* {c.v_star:.3g}, {c.n_radial_mean:.1f} radials predicted; "
+        f"10 by override here). {n} fragments simulated in MuJoCo and baked.",
+        "",
+        "![scene preview](scene/preview.png)",
+        "",
+        "Files: `scene/scene.usda`, `scene/scene.glb` (animated), `scene/shatter.json`.",
+    ])
+
+
+SECTIONS.append(scene_section)
+
+
+def fracture_section(outdir: Path) -> str:
+    """Prediction -> pattern -> fracture of a pane -> GLB, USD and an exploded preview."""
+    import jax.random as jr
+
+    from .materials import get_material
+    from .mesh import Impact, fracture, pane_mesh
+    from .mesh._preview import preview
+
+    material = get_material("soda-lime")
+    # a baseball at 10 m/s on a 60 cm x 50 cm x 6 mm pane; radial count from the star-crack
+    # law, ring count and step kept small so the demo runs in seconds
+    impact = Impact((0.04, -0.03, 0.003), (0.0, 1.0, -10.0), mass=0.145, diameter=0.074)
+    fr = fracture(pane_mesh(0.6, 0.5, 0.006), impact, material=material, key=jr.key(7),
+                  n_rings=4, ring_completeness=1.0, step=0.04, ring_step=0.03)
+    out = outdir / "fracture"
+    out.mkdir(exist_ok=True)
+    for name in ("pane.glb", "pane.usda"):
+        fr.save(out / name, force=True)
+    preview(fr, out / "preview.png")
+    s = fr.summary()
+    click.echo(f"fracture: {s['fragments']} fragments, volume error {s['volume_error']:.1g}",
+               err=True)
+    (out / "summary.json").write_text(json.dumps(s, indent=2))
+    return "\n".join([
+        "## Fracture: a pane cut into fragments",
+        "",
+        f"A baseball at 10 m/s on a 6 mm soda-lime pane: {fr.pattern.count('radial')} radials "
+        f"(drawn from the star-crack law), {s['fragments']} fragments (flat path: exact "
+        f"extrusion), volume error {s['volume_error']:.1g}, {s['merges']} small cells merged, "
+        f"{s['moving_fragments']} fragments with an initial velocity (force falloff "
+        f"{float(fr.params[0].force_falloff) * 100:.1f} cm), {s['mass_kg']:.3g} kg of glass.",
+        "",
+        "![fragments](fracture/preview.png)",
+        "",
+        "Files: `fracture/pane.glb` (node per fragment, mass and velocity in the extras), "
+        "`fracture/pane.usda` (rigid bodies, crack faces as a GeomSubset), "
+        "`fracture/summary.json`.",
+    ])
+
+
+SECTIONS.append(fracture_section)
 
 
 def run_demo(outdir: str | Path) -> Path:

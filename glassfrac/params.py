@@ -171,6 +171,10 @@ _RELEASED_ENERGY_RATIO = 0.1
 # distance). A default until calibration: it gives cracks of about a metre for a baseball at
 # 10 m/s on 4 mm glass, as windows show.
 ENERGY_FRACTION = 0.1
+# Share of the impactor's momentum that the glass takes at impact (sets the force falloff); a
+# default until calibration: the impactor goes on at about half its speed, as a ball through
+# a window does.
+MOMENTUM_FRACTION = 0.5
 # Base branching probability per step of annealed glass (art default, thesis chapter III).
 BASE_BRANCH_PROB = 0.02
 
@@ -186,6 +190,7 @@ def pattern_params(
     law: StarCrackLaw = StarCrackLaw(),
     key: jax.Array | None = None,
     energy_fraction: float = ENERGY_FRACTION,
+    momentum_fraction: float = MOMENTUM_FRACTION,
     **overrides,
 ) -> PatternParams:
     """Pattern controls derived from physics, with ``overrides`` for any of them.
@@ -205,7 +210,9 @@ def pattern_params(
       stress energy ``U = (1 - nu) s^2 / (5 E)`` makes fragments of size ``2 Gamma/(0.1 U)``
       comparable to the step (tempered glass dices).
     * ``step``: a 60th of the pane diagonal, at least five thicknesses; ``ring_step`` 3/4 of it.
-    * ``force_falloff``: twice the first ring radius (the bent zone moves most).
+    * ``force_falloff``: the distance ``L`` for which fragments moving at ``V e^(-r/L)`` carry
+      ``momentum_fraction`` of the impactor's momentum on a plate of areal density ``rho h``:
+      ``2 pi rho h L^2 V = f m V``, so ``L = sqrt(f m / (2 pi rho h))`` (momentum balance).
     * curviness, jaggedness, branch angle, ring completeness: art defaults of the thesis kind.
 
     Args:
@@ -218,6 +225,7 @@ def pattern_params(
         law: star-crack law parameters (from a calibration, when one is given).
         key: PRNG key for drawing the radial count; None gives the rounded mean.
         energy_fraction: share of the kinetic energy spent on crack surface.
+        momentum_fraction: share of the impactor's momentum handed to the fragments.
         **overrides: any :class:`PatternParams` field.
     """
     names = {f.name for f in dataclasses.fields(PatternParams)}
@@ -281,7 +289,10 @@ def pattern_params(
         ring_completeness=0.7,
         ring_spread=0.05,
         impact=(float(impact[0]), float(impact[1])),
-        force_falloff=2.0 * ring_radius,
+        force_falloff=math.sqrt(
+            momentum_fraction * float(impactor.mass)
+            / (2 * math.pi * float(material.density) * thickness)
+        ),
         terminate=False,
         terminate_distance=terminate_distance,
     )

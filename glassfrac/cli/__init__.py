@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import click
 
+from ._analyze import analyze_cmd
+from ._calibrate import calibrate_cmd
 from ._common import GlassfracGroup
 from ._demo import demo_cmd
+from ._fracture import fracture_cmd
 from ._generate import generate_cmd
 from ._materials import materials_cmd
 from ._predict import infer_speed_cmd, predict_cmd
+from ._scene import scene_cmd
 
 __all__ = ["cli", "main"]
 
@@ -19,7 +23,10 @@ def cli():
     """glassfrac: break virtual glass the way real glass breaks."""
 
 
-for _command in (predict_cmd, infer_speed_cmd, materials_cmd, generate_cmd, demo_cmd):
+for _command in (predict_cmd, infer_speed_cmd, materials_cmd, generate_cmd, demo_cmd, analyze_cmd, scene_cmd,
+                 calibrate_cmd):
     cli.add_command(_command)
+
+cli.add_command(fracture_cmd)
 
 main = cli

@@ -15,9 +15,25 @@ from ._common import (
 
 
 def _law_from(calibration):
+    """The law to use: the calibration's posterior median, else the published defaults."""
     from ..physics import StarCrackLaw
 
-    return StarCrackLaw()
+    if calibration is None:
+        return StarCrackLaw()
+    return calibration.law()
+
+
+def _load(path):
+    if path is None:
+        return None
+    from ..calibrate import load_calibration
+
+    return load_calibration(path)
+
+
+_calibration_option = click.option(
+    "--calibration", "calibration_file", type=click.Path(dir_okay=False),
+    help="Calibration file from `glassfrac calibrate`: use its law and add posterior intervals.")
 
 
 @click.command("predict")
@@ -27,9 +43,10 @@ def _law_from(calibration):
 @click.option("--impactor-mass", type=Quantity("mass"), help="Impactor mass, e.g. '145 g' (gives the kinetic energy).")
 @click.option("--impactor-diameter", type=Quantity("length"), help="Impactor diameter, e.g. '74 mm' (with the mass, gives the contact time).")
 @click.option("--level", type=click.FloatRange(0.0, 1.0, min_open=True, max_open=True), default=0.9, show_default=True, help="Probability of the count interval.")
+@_calibration_option
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of a table.")
 def predict_cmd(material_name, material_file, youngs, poisson, density, fracture_energy, toughness,
-                thickness, speed, impactor_mass, impactor_diameter, level, as_json):
+                thickness, speed, impactor_mass, impactor_diameter, level, calibration_file, as_json):
     """Predict the radial cracks of an impact from the star-crack law."""
     for name, value, unit in [("--thickness", thickness, "m"),
                               ("--impactor-mass", impactor_mass, "kg"),
@@ -42,7 +59,8 @@ def predict_cmd(material_name, material_file, youngs, poisson, density, fracture
                                 fracture_energy, toughness)
     from ..physics import predict
 
-    law = _law_from(None)
+    calibration = _load(calibration_file)
+    law = _law_from(calibration)
     result = predict(material, thickness, speed, law=law, impactor_mass=impactor_mass,
                      impactor_diameter=impactor_diameter, level=level)
     lo, hi = (int(result.n_radial_interval[0]), int(result.n_radial_interval[1]))
@@ -62,6 +80,16 @@ def predict_cmd(material_name, material_file, youngs, poisson, density, fracture
             "impactor_diameter_m": impactor_diameter,
         },
     }
+    if calibration is not None:
+        post = calibration.predict_count(material, thickness, speed, level=level)
+        out["calibration"] = str(calibration_file)
+        out["posterior"] = {
+            "n_radial_mean_median": post["mean_median"],
+            "n_radial_mean_interval": post["mean_interval"],
+            "n_radial_interval": post["count_interval"],
+            "level": level,
+            "n_samples": post["n_samples"],
+        }
     if impactor_mass is not None:
         out["kinetic_energy_J"] = float(result.kinetic_energy)
     if impactor_diameter is not None:
@@ -78,6 +106,12 @@ def predict_cmd(material_name, material_file, youngs, poisson, density, fracture
         ("radial cracks (mean)", f"{out['n_radial_mean']:.3g}"),
         (f"radial cracks ({level:.0%})", f"{lo} to {hi}"),
     ]
+    if "posterior" in out:
+        p = out["posterior"]
+        rows.append((f"mean, posterior {level:.0%}",
+                     f"{p['n_radial_mean_interval'][0]:.3g} to {p['n_radial_mean_interval'][1]:.3g}"))
+        rows.append((f"radial cracks, posterior {level:.0%}",
+                     f"{p['n_radial_interval'][0]} to {p['n_radial_interval'][1]}"))
     if "kinetic_energy_J" in out:
         rows.append(("kinetic energy", f"{out['kinetic_energy_J']:.4g} J"))
     if "contact_time_s" in out:
@@ -90,9 +124,10 @@ def predict_cmd(material_name, material_file, youngs, poisson, density, fracture
 @material_options
 @click.option("--thickness", type=Quantity("length"), required=True, help="Plate thickness, e.g. '4 mm'.")
 @click.option("--level", type=click.FloatRange(0.0, 1.0, min_open=True, max_open=True), default=0.9, show_default=True, help="Probability of the speed interval.")
+@_calibration_option
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of a table.")
 def infer_speed_cmd(radials, material_name, material_file, youngs, poisson, density,
-                    fracture_energy, toughness, thickness, level, as_json):
+                    fracture_energy, toughness, thickness, level, calibration_file, as_json):
     """Infer the impact speed that explains an observed count of radial cracks."""
     if radials < 0:
         raise click.BadParameter(f"a count must be >= 0, got {radials}", param_hint="--radials")
@@ -101,7 +136,8 @@ def infer_speed_cmd(radials, material_name, material_file, youngs, poisson, dens
                                 fracture_energy, toughness)
     from ..physics import infer_speed
 
-    law = _law_from(None)
+    calibration = _load(calibration_file)
+    law = _law_from(calibration)
     est = infer_speed(radials, material, thickness, law=law, level=level)
     out = {
         "speed_m_s": float(est.speed),
@@ -112,6 +148,17 @@ def infer_speed_cmd(radials, material_name, material_file, youngs, poisson, dens
         "material": material.to_dict(),
         "inputs": {"thickness_m": thickness, "radials": radials},
     }
+    if calibration is not None:
+        post = calibration.infer_speed(radials, material, thickness, level=level)
+        out["calibration"] = str(calibration_file)
+        out["posterior"] = {
+            "speed_median_m_s": post["speed_median"],
+            "speed_interval_m_s": post["speed_interval"],
+            "speed_law_interval_m_s": post["law_interval"],
+            "prior": "log-uniform in speed",
+            "level": level,
+            "n_samples": post["n_samples"],
+        }
     if as_json:
         emit_json(out)
         return
@@ -122,4 +169,6 @@ def infer_speed_cmd(radials, material_name, material_file, youngs, poisson, dens
         ("radial cracks", str(radials)),
         ("impact speed", f"{out['speed_m_s']:.4g} m/s ({out['speed_m_s'] * 3.6:.4g} km/h)"),
         (f"speed ({level:.0%})", f"{lo:.4g} to {hi:.4g} m/s"),
-    ]))
+    ] + ([(f"speed, posterior {level:.0%}",
+           "{:.4g} to {:.4g} m/s".format(*out["posterior"]["speed_interval_m_s"]))]
+         if "posterior" in out else [])))

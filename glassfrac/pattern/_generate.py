@@ -59,6 +59,7 @@ class Capacity(eqx.Module):
         max_steps: points per crack after the first.
         branch_slots: room for cracks at depth 1, 2, ... (its length is the deepest level).
         max_rings: room for rings (``n_rings`` must not exceed it).
+        max_arcs: room for arcs per ring (the cracks crossing its radius).
         arc_points: points per ring arc (long arcs get coarser spacing, never cut short).
     """
 
@@ -66,66 +67,75 @@ class Capacity(eqx.Module):
     max_steps: int = eqx.field(static=True, default=64)
     branch_slots: tuple[int, ...] = eqx.field(static=True, default=(64, 32, 16))
     max_rings: int = eqx.field(static=True, default=16)
+    max_arcs: int = eqx.field(static=True, default=64)
     arc_points: int = eqx.field(static=True, default=16)
 
     @property
+    def levels(self) -> int:
+        """Radials plus one level per branch depth."""
+        return 1 + len(self.branch_slots)
+
+    @property
+    def slots_per_level(self) -> int:
+        """Every level is padded to the largest, so that one compiled step serves them all."""
+        return max((self.max_radials,) + tuple(self.branch_slots))
+
+    @property
     def total_cracks(self) -> int:
-        return self.max_radials + sum(self.branch_slots)
+        return self.levels * self.slots_per_level
 
     def grown(self) -> "Capacity":
-        """Twice the room for branches and steps (after an overflow)."""
-        return Capacity(
-            max_radials=self.max_radials,
+        """Twice the room for branches, steps and arcs, one level deeper (after an overflow)."""
+        return dataclasses.replace(
+            self,
             max_steps=self.max_steps * 2,
             branch_slots=tuple(2 * s for s in self.branch_slots) + (self.branch_slots[-1],),
-            max_rings=self.max_rings,
-            arc_points=self.arc_points,
+            max_arcs=self.max_arcs * 2,
         )
 
     @classmethod
     def for_params(cls, params: PatternParams, outline: np.ndarray) -> "Capacity":
         """Room for a pattern with these (concrete) parameters on ``outline``.
 
-        Sizes are rounded up to powers of two so that nearby parameters share a compiled
-        function. Branch slots follow the expected number of cracks at each depth (the closed
-        form of :mod:`glassfrac.pattern.stats`) with a wide margin.
+        Branch slots and arcs follow the expected number of cracks at each depth (the closed
+        form of :mod:`glassfrac.pattern.stats`) with a margin of four standard deviations;
+        sizes are rounded up so that nearby parameters share a compiled function.
         """
+        from .stats import expected_crossings
+
         p = params
         impact = np.asarray([float(p.impact[0]), float(p.impact[1])])
         reach = float(np.max(np.linalg.norm(np.asarray(outline) - impact, axis=1)))
         if bool(p.terminate):
             reach = min(reach, float(p.terminate_distance))
         step = float(p.step)
-        steps = _pow2(int(math.ceil(reach / step * 1.25)) + 8, 16)
-        n = int(p.n_radial)
+        steps = _round_up(int(math.ceil(reach / step * 1.25)) + 8, 16)
+        n = max(int(p.n_radial), 1)
         q = float(p.branch_prob)
         slots = []
-        alive = float(max(n, 1))  # expected lineages entering depth d
-        d = 0
-        while d < 10:
-            qd = q ** (2.0**d)
-            p_branch = 1.0 - (1.0 - qd) ** steps
-            entering = 2.0 * alive * p_branch  # expected cracks at depth d + 1
-            if entering < 1e-3 and d >= 1:
+        alive = float(n)  # expected lineages entering depth d
+        while len(slots) < 10:
+            qd = q ** (2.0 ** len(slots))
+            entering = 2.0 * alive * (1.0 - (1.0 - qd) ** steps)  # expected at depth d + 1
+            if entering < 1e-3 and slots:
                 break
-            want = entering + 6.0 * math.sqrt(entering + 1.0) + 4.0
-            slots.append(min(_pow2(int(math.ceil(want)), 8), 8192))
+            slots.append(min(_round_up(int(entering + 4.0 * math.sqrt(entering + 1.0) + 4), 16), 8192))
             alive = entering
-            d += 1
-        if not slots:
-            slots = [8]
-        rings = _pow2(max(int(p.n_rings), 1), 4)
-        # Arcs between neighbours are about 2 pi r / n long; give them room for 3 steps more.
-        widest = max(n, 1)
         r_max = min(reach, float(p.ring_radius) * float(p.ring_growth) ** max(int(p.n_rings) - 1, 0))
-        arc_len = 2 * math.pi * r_max / widest
-        arc_points = min(_pow2(int(math.ceil(arc_len / float(p.ring_step))) + 4, 8), 64)
+        crossings = float(expected_crossings(r_max, n_radial=n, step=step, branch_prob=q,
+                                             max_depth=len(slots)))
+        max_arcs = _round_up(int(crossings + 4 * math.sqrt(crossings + 1) + 8), 16)
+        # Arcs between neighbours are about 2 pi r / n long; room for a few steps more.
+        arc_len = 2 * math.pi * r_max / n
+        arc_points = min(_round_up(int(math.ceil(arc_len / float(p.ring_step))) + 4, 4), 64)
+        radials = _round_up(n, 8)
         return cls(
-            max_radials=_pow2(max(n, 1), 8),
+            max_radials=radials,
             max_steps=steps,
             branch_slots=tuple(slots),
-            max_rings=rings,
-            arc_points=arc_points,
+            max_rings=_round_up(max(int(p.n_rings), 1), 4),
+            max_arcs=min(max_arcs, radials + sum(slots)),
+            arc_points=max(arc_points, 8),
         )
 
     def union(self, other: "Capacity") -> "Capacity":
@@ -138,12 +148,13 @@ class Capacity(eqx.Module):
             max_steps=max(self.max_steps, other.max_steps),
             branch_slots=tuple(max(x, y) for x, y in zip(a, b)),
             max_rings=max(self.max_rings, other.max_rings),
+            max_arcs=max(self.max_arcs, other.max_arcs),
             arc_points=max(self.arc_points, other.arc_points),
         )
 
 
-def _pow2(n: int, minimum: int) -> int:
-    return max(minimum, 1 << max(int(n) - 1, 0).bit_length())
+def _round_up(n: int, multiple: int) -> int:
+    return max(multiple, -(-int(n) // multiple) * multiple)
 
 
 class RawPattern(eqx.Module):
@@ -225,130 +236,140 @@ def _circle_exit(p0, p1, centre, radius):
 # --- stage 1: radial and branch cracks -----------------------------------------------------
 
 
-def _grow_one(start, theta0, alive0, q, key, p: PatternParams, outline, extent, *,
-              can_branch: bool, steps: int):
-    """Grow one crack for up to ``steps`` steps; returns its points and how it ended."""
+def _first(mask):
+    """Index of the first True in ``mask``, or its length when there is none."""
+    return jnp.where(jnp.any(mask), jnp.argmax(mask), mask.shape[0])
+
+
+def _grow_one(start, theta0, alive0, q, can_branch, key, p: PatternParams, outline, extent, *,
+              steps: int):
+    """Grow one crack for up to ``steps`` steps; returns its points and how it ended.
+
+    The walk is computed for every step at once (the heading is a cumulative sum of turns,
+    the path a cumulative sum of headings), then cut at the first step that leaves the pane
+    or the terminating distance, or after which the crack branches. No sequential loop: this
+    is what makes thousands of patterns per second possible on a CPU.
+    """
     k1, k2, k3 = jr.split(key, 3)
-    z_turn = jr.normal(k1, (steps,))
-    z_jag = jr.normal(k2, (steps,))
-    u_branch = jr.uniform(k3, (steps,))
+    z_turn = jr.normal(k1, (steps,), start.dtype)
+    z_jag = jr.normal(k2, (steps,), start.dtype)
+    # The first step after which the crack would branch: geometric, the number of failed
+    # Bernoulli(q) trials before the first success (one draw instead of one per step).
+    u = jr.uniform(k3, (), start.dtype, minval=jnp.finfo(start.dtype).tiny)
+    geometric = jnp.floor(jnp.log(u) / jnp.log1p(-jnp.minimum(q, 1 - jnp.finfo(start.dtype).eps)))
+    geometric = jnp.where(q > 0, geometric, jnp.inf)
     centre = jnp.asarray(p.impact, dtype=start.dtype)
 
-    def body(state, inputs):
-        pos, prev, theta, alive, end, branched, b_theta, overflow = state
-        zt, zj, ub = inputs
-        theta_new = theta + p.curviness * zt
-        heading = jnp.stack([jnp.cos(theta_new), jnp.sin(theta_new)])
-        normal = jnp.stack([-heading[1], heading[0]])
-        pos_new = pos + p.step * heading
-        pt = pos_new + p.jaggedness * p.step * zj * normal
-        t_edge = _edge_hit(prev, pt, outline)
-        t_hit = jnp.minimum(t_edge, _circle_exit(prev, pt, centre, extent))
-        stops = t_hit <= 1.0
-        clipped = prev + jnp.minimum(t_hit, 1.0) * (pt - prev)
-        emitted = jnp.where(stops, clipped, pt)
-        will_branch = (~stops) & (ub < q)
-        new_end = jnp.where(stops, jnp.where(t_edge <= t_hit, 1, 2), end)
-        overflow = overflow | (alive & will_branch & (not can_branch))
-        do_branch = alive & will_branch & can_branch
-        still = alive & ~stops & ~do_branch
-        state = (
-            jnp.where(alive, pos_new, pos),
-            jnp.where(alive, emitted, prev),
-            jnp.where(alive, theta_new, theta),
-            still,
-            jnp.where(alive, new_end, end),
-            branched | do_branch,
-            jnp.where(do_branch, theta_new, b_theta),
-            overflow,
-        )
-        return state, (emitted, alive)
+    theta = theta0 + p.curviness * jnp.cumsum(z_turn)
+    heading = jnp.stack([jnp.cos(theta), jnp.sin(theta)], axis=-1)
+    normal = jnp.stack([-heading[:, 1], heading[:, 0]], axis=-1)
+    path = start + p.step * jnp.cumsum(heading, axis=0)
+    pts = path + (p.jaggedness * p.step * z_jag)[:, None] * normal
+    prev = jnp.concatenate([start[None], pts[:-1]], axis=0)
 
-    init = (start, start, theta0, alive0, jnp.int32(0), jnp.bool_(False), theta0, jnp.bool_(False))
-    (pos, last, theta, alive, end, branched, b_theta, overflow), (pts, valid) = jax.lax.scan(
-        body, init, (z_turn, z_jag, u_branch)
-    )
+    t_edge = jax.vmap(_edge_hit, in_axes=(0, 0, None))(prev, pts, outline)
+    t_circle = jax.vmap(_circle_exit, in_axes=(0, 0, None, None))(prev, pts, centre, extent)
+    t_hit = jnp.minimum(t_edge, t_circle)
+    stops = t_hit <= 1.0
+    i_stop = _first(stops)
+    # Stopping steps never branch; the branch comes at the first non-stopping step past the
+    # geometric draw, which is before the stop only if no step before it stops.
+    i_branch = jnp.where(geometric < steps, geometric, steps).astype(i_stop.dtype)
+    wants_branch = i_branch < i_stop
+    branched = alive0 & can_branch & wants_branch
+    # At the deepest level the crack goes on; that it wanted to branch is an overflow.
+    e = jnp.where(branched, i_branch, i_stop)
+    overflow = alive0 & ((wants_branch & ~can_branch) | (e >= steps))
+    e_safe = jnp.minimum(e, steps - 1)
+    stopped = (~branched) & (i_stop < steps)
+    clipped = prev[e_safe] + jnp.minimum(t_hit[e_safe], 1.0) * (pts[e_safe] - prev[e_safe])
+    pts = pts.at[e_safe].set(jnp.where(stopped, clipped, pts[e_safe]))
     points = jnp.concatenate([start[None], pts], axis=0)
-    npts = jnp.where(alive0, 1 + jnp.sum(valid), 0)
-    overflow = overflow | alive  # still growing after the last step
-    return points, npts, end, branched, last, b_theta, overflow
+    npts = jnp.where(alive0, 2 + e_safe, 0)
+    end = jnp.where(stopped, jnp.where(t_edge[e_safe] <= t_hit[e_safe], 1, 2), 0)
+    return points, npts, end, branched, points[e_safe + 1], theta[e_safe], overflow
 
 
 def _crack_stage(p: PatternParams, key, outline, cap: Capacity) -> _Cracks:
+    """Radials, then each branch depth in turn. The depths share one padded slot count and
+    run as a ``lax.scan``, so the growth step compiles once however deep the tree goes."""
     dtype = outline.dtype
     extent = jnp.where(jnp.asarray(p.terminate), jnp.asarray(p.terminate_distance, dtype), jnp.inf)
     centre = jnp.asarray(p.impact, dtype=dtype)
     k_phase, k_jit, k_levels = jr.split(key, 3)
     n = jnp.asarray(p.n_radial)
-    slots = jnp.arange(cap.max_radials)
+    size = cap.slots_per_level
+    n_levels = cap.levels
+    sizes = jnp.asarray((cap.max_radials,) + tuple(cap.branch_slots), jnp.int32)
+    slots = jnp.arange(size)
     spacing = 2 * jnp.pi / jnp.maximum(n, 1)
     phase = jr.uniform(k_phase, (), dtype, 0, 2 * jnp.pi)
-    jitter = jr.uniform(k_jit, (cap.max_radials,), dtype, -0.25, 0.25) * spacing
-    theta = phase + slots * spacing + jitter
-    starts = jnp.broadcast_to(centre, (cap.max_radials, 2))
-    active = slots < n
-    overflow = jnp.asarray(n > cap.max_radials)
+    jitter = jr.uniform(k_jit, (size,), dtype, -0.25, 0.25) * spacing
+    theta0 = phase + slots * spacing + jitter
+    starts0 = jnp.broadcast_to(centre, (size, 2))
+    active0 = slots < jnp.minimum(n, cap.max_radials)
+    parents0 = -jnp.ones(size, jnp.int32)
+    overflow0 = jnp.asarray(n > cap.max_radials)
 
-    levels = (cap.max_radials,) + tuple(cap.branch_slots)
-    level_keys = jr.split(k_levels, len(levels))
+    grow = jax.vmap(
+        functools.partial(_grow_one, steps=cap.max_steps),
+        in_axes=(0, 0, 0, None, None, 0, None, None, None),
+    )
 
-    out_points, out_npts, out_active, out_depth, out_parent, out_end = [], [], [], [], [], []
-    offset = 0
-    parents = -jnp.ones(cap.max_radials, jnp.int32)
-    for d, size in enumerate(levels):
+    def level(carry, inputs):
+        starts, theta, active, parents, overflow = carry
+        d, level_key = inputs
         q = jnp.asarray(p.branch_prob, dtype) ** (2.0**d)
-        can_branch = d + 1 < len(levels)
-        keys = jr.split(level_keys[d], size)
-        grow = jax.vmap(
-            functools.partial(_grow_one, can_branch=can_branch, steps=cap.max_steps),
-            in_axes=(0, 0, 0, None, 0, None, None, None),
-        )
+        last_level = d + 1 >= n_levels
+        keys = jr.split(level_key, size)
+        # At the deepest level branching is switched off; a draw that would have branched
+        # there flags an overflow (the tree needed more depth).
         pts, npts, end, branched, last, b_theta, ovf = grow(
-            starts, theta, active, q, keys, p, outline, extent
+            starts, theta, active, q, ~last_level, keys, p, outline, extent
         )
         branched = branched & active
         overflow = overflow | jnp.any(ovf & active)
-        out_points.append(pts)
-        out_npts.append(npts)
-        out_active.append(active)
-        out_depth.append(jnp.full(size, d, jnp.int32))
-        out_parent.append(parents)
-        out_end.append(jnp.where(branched, 0, end))
-        if not can_branch:
-            break
-        child_size = levels[d + 1]
+        child_size = sizes[jnp.minimum(d + 1, n_levels - 1)]
         idx = jnp.cumsum(branched) - 1
         count = 2 * jnp.sum(branched)
-        overflow = overflow | (count > child_size)
+        overflow = overflow | (~last_level & (count > child_size))
         half = p.branch_angle / 2.0
-        slot_a = jnp.where(branched, 2 * idx, child_size)
-        slot_b = jnp.where(branched, 2 * idx + 1, child_size)
-        starts = (
-            jnp.zeros((child_size, 2), dtype)
-            .at[slot_a].set(last, mode="drop")
-            .at[slot_b].set(last, mode="drop")
+        slot_a = jnp.where(branched & (2 * idx + 1 < child_size), 2 * idx, size)
+        slot_b = jnp.where(branched & (2 * idx + 1 < child_size), 2 * idx + 1, size)
+        new_starts = (
+            jnp.zeros((size, 2), dtype).at[slot_a].set(last, mode="drop").at[slot_b].set(last, mode="drop")
         )
-        theta = (
-            jnp.zeros(child_size, dtype)
+        new_theta = (
+            jnp.zeros(size, dtype)
             .at[slot_a].set(b_theta - half, mode="drop")
             .at[slot_b].set(b_theta + half, mode="drop")
         )
-        parent_ids = offset + jnp.arange(size, dtype=jnp.int32)
-        parents = (
-            -jnp.ones(child_size, jnp.int32)
+        parent_ids = d * size + jnp.arange(size, dtype=jnp.int32)
+        new_parents = (
+            -jnp.ones(size, jnp.int32)
             .at[slot_a].set(parent_ids, mode="drop")
             .at[slot_b].set(parent_ids, mode="drop")
         )
-        active = jnp.arange(child_size) < count
-        offset += size
+        new_active = slots < jnp.minimum(count, child_size)
+        out = (pts, npts, active, jnp.full(size, d, jnp.int32), parents, jnp.where(branched, 0, end))
+        return (new_starts, new_theta, new_active, new_parents, overflow), out
+
+    carry0 = (starts0, theta0, active0, parents0, overflow0)
+    inputs = (jnp.arange(n_levels, dtype=jnp.int32), jr.split(k_levels, n_levels))
+    (_, _, _, _, overflow), (pts, npts, active, depth, parent, end) = jax.lax.scan(
+        level, carry0, inputs
+    )
+
+    def flat(x):
+        return x.reshape((n_levels * size,) + x.shape[2:])
 
     return _Cracks(
-        points=jnp.concatenate(out_points),
-        npts=jnp.concatenate(out_npts),
-        active=jnp.concatenate(out_active),
-        depth=jnp.concatenate(out_depth),
-        parent=jnp.concatenate(out_parent),
-        end=jnp.concatenate(out_end),
+        points=flat(pts),
+        npts=flat(npts),
+        active=flat(active),
+        depth=flat(depth),
+        parent=flat(parent),
+        end=flat(end),
         overflow=overflow,
     )
 
@@ -356,34 +377,31 @@ def _crack_stage(p: PatternParams, key, outline, cap: Capacity) -> _Cracks:
 # --- stage 2: concentric rings -------------------------------------------------------------
 
 
-def _first_crossing(points, npts, active, centre, radius):
-    """Where a crack first crosses the circle outwards: (found, point, angle)."""
-    p0, p1 = points[:-1], points[1:]
-    r0 = jnp.linalg.norm(p0 - centre, axis=1)
-    r1 = jnp.linalg.norm(p1 - centre, axis=1)
-    seg_ok = jnp.arange(points.shape[0] - 1) < (npts - 1)
-    cross = seg_ok & (r0 < radius) & (r1 >= radius)
-    i = jnp.argmax(cross)
-    found = active & jnp.any(cross)
-    t = _circle_exit(p0[i], p1[i], centre, radius)
-    t = jnp.where(jnp.isfinite(t), t, 1.0)
-    pt = p0[i] + t * (p1[i] - p0[i])
-    rel = pt - centre
-    return found, pt, jnp.arctan2(rel[1], rel[0])
-
-
-def _ring(radius, present, key, cracks: _Cracks, p: PatternParams, arc_points: int):
+def _ring(radius, present, key, cracks: _Cracks, dist, p: PatternParams, max_arcs: int,
+          arc_points: int):
+    """The arcs of one ring: between neighbouring cracks where they cross ``radius``."""
     dtype = cracks.points.dtype
     centre = jnp.asarray(p.impact, dtype=dtype)
-    found, pts, ang = jax.vmap(_first_crossing, in_axes=(0, 0, 0, None, None))(
-        cracks.points, cracks.npts, cracks.active, centre, radius
-    )
-    n_cracks = found.shape[0]
-    order = jnp.argsort(jnp.where(found, ang, jnp.inf))
+    steps = cracks.points.shape[1] - 1
+    max_arcs = min(max_arcs, cracks.points.shape[0])
+    seg_ok = jnp.arange(steps)[None, :] < (cracks.npts[:, None] - 1)
+    cross = seg_ok & (dist[:, :-1] < radius) & (dist[:, 1:] >= radius)
+    found = cracks.active & jnp.any(cross, axis=1)
+    first = jnp.argmax(cross, axis=1)
+    p0 = jnp.take_along_axis(cracks.points, first[:, None, None], axis=1)[:, 0]
+    p1 = jnp.take_along_axis(cracks.points, (first + 1)[:, None, None], axis=1)[:, 0]
+    t = jax.vmap(_circle_exit, in_axes=(0, 0, None, None))(p0, p1, centre, radius)
+    pts = p0 + jnp.where(jnp.isfinite(t), t, 1.0)[:, None] * (p1 - p0)
+    rel = pts - centre
+    ang = jnp.arctan2(rel[:, 1], rel[:, 0])
+
+    order = jnp.argsort(jnp.where(found, ang, jnp.inf))[:max_arcs]
     m = jnp.sum(found)
+    overflow = present & (m > max_arcs)
+    m = jnp.minimum(m, max_arcs)
     a_sorted = ang[order]
     p_sorted = pts[order]
-    j = jnp.arange(n_cracks)
+    j = jnp.arange(max_arcs)
     nxt = jnp.where(j + 1 < m, j + 1, 0)
     a0 = a_sorted
     a1 = jnp.where(j + 1 < m, a_sorted[nxt], a_sorted[0] + 2 * jnp.pi)
@@ -392,7 +410,7 @@ def _ring(radius, present, key, cracks: _Cracks, p: PatternParams, arc_points: i
     end = p_sorted[nxt]
 
     k_keep, k_curv, k_jag = jr.split(key, 3)
-    keep = jr.uniform(k_keep, (n_cracks,)) < p.ring_completeness
+    keep = jr.uniform(k_keep, (max_arcs,), dtype) < p.ring_completeness
     valid = present & (j < m) & keep
 
     n_pts = jnp.clip(jnp.ceil(radius * span / p.ring_step).astype(jnp.int32) + 1, 2, arc_points)
@@ -400,12 +418,12 @@ def _ring(radius, present, key, cracks: _Cracks, p: PatternParams, arc_points: i
     t = jnp.minimum(i[None, :], n_pts[:, None] - 1) / (n_pts[:, None] - 1)
     # Curviness: the arc's heading wanders like a radial crack's; integrated, that is a random
     # walk of the radius, turned into a bridge so that both ends stay on their cracks.
-    z = jr.normal(k_curv, (n_cracks, arc_points))
+    z = jr.normal(k_curv, (max_arcs, arc_points), dtype)
     slope = jnp.cumsum(p.ring_curviness * z, axis=1)
     dr = jnp.cumsum(p.ring_step * slope, axis=1)
     last = jnp.take_along_axis(dr, (n_pts - 1)[:, None], axis=1)
     dr = dr - dr[:, :1] - t * (last - dr[:, :1])
-    jag = p.ring_jaggedness * p.ring_step * jr.normal(k_jag, (n_cracks, arc_points))
+    jag = p.ring_jaggedness * p.ring_step * jr.normal(k_jag, (max_arcs, arc_points), dtype)
     interior = (i[None, :] > 0) & (i[None, :] < n_pts[:, None] - 1)
     rr = radius + dr + jnp.where(interior, jag, 0.0)
     theta = a0[:, None] + t * span[:, None]
@@ -413,7 +431,7 @@ def _ring(radius, present, key, cracks: _Cracks, p: PatternParams, arc_points: i
     arc = arc.at[:, 0].set(start)
     is_end = i[None, :] >= n_pts[:, None] - 1
     arc = jnp.where(is_end[..., None], end[:, None, :], arc)
-    return arc, jnp.where(valid, n_pts, 0), valid
+    return arc, jnp.where(valid, n_pts, 0), valid, overflow
 
 
 def _ring_stage(p: PatternParams, key, cracks: _Cracks, cap: Capacity):
@@ -425,10 +443,12 @@ def _ring_stage(p: PatternParams, key, cracks: _Cracks, cap: Capacity):
     extent = jnp.where(jnp.asarray(p.terminate), jnp.asarray(p.terminate_distance, dtype), jnp.inf)
     present = (k < p.n_rings) & (radius <= extent)
     keys = jr.split(k_rings, cap.max_rings)
-    arcs, arc_npts, arc_valid = jax.vmap(_ring, in_axes=(0, 0, 0, None, None, None))(
-        radius, present, keys, cracks, p, cap.arc_points
-    )
-    overflow = jnp.asarray(p.n_rings > cap.max_rings)
+    centre = jnp.asarray(p.impact, dtype=dtype)
+    dist = jnp.linalg.norm(cracks.points - centre, axis=-1)  # once for every ring
+    arcs, arc_npts, arc_valid, overflow = jax.vmap(
+        _ring, in_axes=(0, 0, 0, None, None, None, None, None)
+    )(radius, present, keys, cracks, dist, p, cap.max_arcs, cap.arc_points)
+    overflow = jnp.any(overflow) | jnp.asarray(p.n_rings > cap.max_rings)
     return radius, present, arcs, arc_npts, arc_valid, overflow
 
 
@@ -580,7 +600,9 @@ def generate(
     for i, p in enumerate(plist):
         _check_params(p, outline_np, i)
     outline_j = _outline_array(outline_np)
-    keys = jr.split(key, len(plist))
+    # The first impact uses the key itself (so generate and generate_raw agree) and later ones
+    # fold in their index: adding an impact never changes the earlier ones.
+    keys = [key] + [jr.fold_in(key, i) for i in range(1, len(plist))]
     cracks_out: list[Crack] = []
     overflow = False
     earlier = None  # shapely geometry of the earlier impacts' cracks
@@ -670,7 +692,7 @@ def _raw_to_cracks(raw: RawPattern, impact: int, outline: np.ndarray, earlier) -
         else:
             pieces = [pts]
         for piece in pieces:
-            if len(piece) >= 2:
+            if _has_length(piece):
                 out.append(Crack("radial" if depth[j] == 0 else "branch", impact, int(depth[j]), piece))
     arcs = np.asarray(raw.arcs, dtype=float)
     arc_npts = np.asarray(raw.arc_npts)
@@ -682,9 +704,14 @@ def _raw_to_cracks(raw: RawPattern, impact: int, outline: np.ndarray, earlier) -
         if earlier is not None:
             pieces = [q for piece in pieces for q in _cut_arc(piece, earlier)]
         for piece in pieces:
-            if len(piece) >= 2:
+            if _has_length(piece):
                 out.append(Crack("concentric", impact, 0, piece, ring=int(ring)))
     return out
+
+
+def _has_length(points: np.ndarray) -> bool:
+    """At least two distinct points (a terminating distance of 0 leaves zero-length stubs)."""
+    return len(points) >= 2 and float(np.abs(np.diff(points, axis=0)).sum()) > 1e-12
 
 
 def _cut_arc(points: np.ndarray, earlier):

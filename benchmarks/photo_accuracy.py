@@ -1,0 +1,104 @@
+"""Accuracy of ``glassfrac.photo.analyze`` on rendered photographs of generated patterns.
+
+Patterns come from the JAX generator (glassfrac.pattern.generate) with radial counts 3-24 and
+0-3 rings; each is rendered by glassfrac.photo.synth at every difficulty level. The seeds
+(SEED0 and up) were never used while the analysis was developed (see the note at SEED0). Reports per level: exact radial count, within +-1, within +-15 %,
+within max(1, 15 %), centre error [px], exact ring count. Writes
+benchmarks/results/photo_accuracy.json.
+
+    .venv/bin/python benchmarks/photo_accuracy.py [--per-level 80] [--size 768x1024]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+import jax
+import jax.random as jr
+import numpy as np
+
+from glassfrac.params import PatternParams
+from glassfrac.pattern import generate
+from glassfrac.pattern._generate import Capacity
+from glassfrac.photo import analyze
+from glassfrac.photo.synth import LEVELS, render_photo
+
+SEED0 = 7_340_000
+# The truth radial count is render_photo's ``n_radial``: the crossings of the radial and
+# branch cracks with the circle of radius 1.3 x crushed zone + 2 % of the short side, in the
+# photo's pixels (after the perspective), i.e. the number of cracks leaving the crushed zone,
+# which is what analyze reports. Forks inside that circle count twice, later ones once.
+# Seeds 900000-900039 were used while reworking the counting (rework 2); earlier
+# development used 0-99, 1000-1099 and 5000-5099.
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--per-level", type=int, default=80)
+    ap.add_argument("--size", default="768x1024")
+    args = ap.parse_args()
+    rows_, cols_ = (int(v) for v in args.size.split("x"))
+    jax.config.update("jax_enable_x64", True)
+    cap = Capacity()
+    results = {lv: [] for lv in LEVELS}
+    t0 = time.time()
+    for i in range(args.per_level):
+        seed = SEED0 + i
+        rng = np.random.default_rng(seed)
+        pp = PatternParams(
+            n_radial=int(rng.integers(3, 25)), n_rings=int(rng.integers(0, 4)),
+            ring_radius=float(rng.uniform(0.05, 0.12)), curviness=float(rng.uniform(0.02, 0.08)),
+        )
+        pat = generate(pp, key=jr.PRNGKey(seed), capacity=cap)
+        for lv in LEVELS:
+            img, truth = render_photo(pat, seed=seed, level=lv, size=(rows_, cols_))
+            m = analyze(img)
+            rec = {"seed": seed, "truth": truth["n_radial"], "rings_truth": truth["n_rings"],
+                   "found": m.found, "n": m.n_radial, "rings": m.n_rings, "seconds": m.seconds}
+            if m.center_xy is not None:
+                rec["center_err"] = float(np.hypot(*np.subtract(m.center_xy, truth["center_xy"])))
+            results[lv].append(rec)
+        print(f"{i + 1}/{args.per_level} patterns, {time.time() - t0:.0f} s", flush=True)
+    summary = {}
+    for lv, recs in results.items():
+        t = np.array([r["truth"] for r in recs], float)
+        n = np.array([r["n"] if r["n"] is not None else -99 for r in recs], float)
+        err = np.abs(n - t)
+        # Centre error over the photos where a centre was reported; the others are counted
+        # in centre_missing (a NaN or infinity would hide the figure).
+        ce = np.array([r["center_err"] for r in recs if "center_err" in r])
+        ce = ce if len(ce) else np.array([np.nan])
+        summary[lv] = {
+            "photos": len(recs),
+            "found": float(np.mean([r["found"] for r in recs])),
+            "exact": float(np.mean(err == 0)),
+            "within_1": float(np.mean(err <= 1)),
+            "within_15pct": float(np.mean(err <= 0.15 * t)),
+            "within_max_1_15pct": float(np.mean(err <= np.maximum(1, 0.15 * t))),
+            "center_missing": float(np.mean(["center_err" not in r for r in recs])),
+            "center_within_10px": float(np.mean([r.get("center_err", np.inf) < 10 for r in recs])),
+            "center_err_px_median": float(np.median(ce)),
+            "center_err_px_p90": float(np.percentile(ce, 90)),
+            "rings_exact": float(np.mean([r["rings"] == r["rings_truth"] for r in recs])),
+        }
+        s = summary[lv]
+        print(f"{lv:8s} n={s['photos']} found {s['found']:.2f} exact {s['exact']:.2f} "
+              f"+-1 {s['within_1']:.2f} +-15% {s['within_15pct']:.2f} "
+              f"max(1,15%) {s['within_max_1_15pct']:.2f} centre {s['center_err_px_median']:.1f}px "
+              f"(p90 {s['center_err_px_p90']:.1f}, missing {s['center_missing']:.2f}) rings {s['rings_exact']:.2f}")
+    out = {
+        "machine": f"{platform.processor() or platform.machine()}, 2 cores shared, 24 GiB, noisy",
+        "size": [rows_, cols_], "seed0": SEED0, "summary": summary, "records": results,
+        "targets": {"easy_exact": 0.95, "extreme_within_max_1_15pct": 0.80},
+    }
+    path = Path(__file__).parent / "results" / "photo_accuracy.json"
+    path.write_text(json.dumps(out, indent=1))
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()

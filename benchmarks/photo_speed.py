@@ -1,0 +1,59 @@
+"""Speed of ``glassfrac.photo.analyze`` on 2 MP and 12 MP photos (medians of several runs).
+
+The photos are rendered (medium level) from a hand-made star at 1200x1600 and 3000x4000 px;
+the time covers the analysis of the decoded array, and separately decode + analysis of a JPEG
+file. Writes benchmarks/results/photo_speed.json.
+
+    .venv/bin/python benchmarks/photo_speed.py [--runs 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from glassfrac.photo import analyze
+from glassfrac.photo.synth import handmade_star, render_photo
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--runs", type=int, default=5)
+    args = ap.parse_args()
+    pat = handmade_star(1, n_radial=14, n_rings=2)
+    out = {"machine": f"{platform.processor() or platform.machine()}, 2 cores shared, 24 GiB, noisy",
+           "runs": args.runs, "results": {}}
+    targets = {"2MP": 0.5, "12MP": 2.0}
+    for name, size in (("2MP", (1200, 1600)), ("12MP", (3000, 4000))):
+        img, truth = render_photo(pat, seed=2, level="medium", size=size)
+        with tempfile.TemporaryDirectory() as d:
+            path = Path(d) / "p.jpg"
+            cv2.imwrite(str(path), img[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 90])
+            analyze(img)  # warm-up: imports and caches
+            arr, full = [], []
+            for _ in range(args.runs):
+                t = time.perf_counter()
+                m = analyze(img)
+                arr.append(time.perf_counter() - t)
+                t = time.perf_counter()
+                analyze(path)
+                full.append(time.perf_counter() - t)
+        res = {"array_s_median": float(np.median(arr)), "file_s_median": float(np.median(full)),
+               "target_s": targets[name], "n_radial": m.n_radial, "truth": truth["n_radial"]}
+        out["results"][name] = res
+        print(f"{name}: analyze(array) {res['array_s_median']:.3f} s, analyze(jpeg file) "
+              f"{res['file_s_median']:.3f} s (target {targets[name]} s)")
+    p = Path(__file__).parent / "results" / "photo_speed.json"
+    p.write_text(json.dumps(out, indent=1))
+    print(f"wrote {p}")
+
+
+if __name__ == "__main__":
+    main()

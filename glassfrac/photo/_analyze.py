@@ -1,0 +1,211 @@
+"""``analyze``: one photograph in, one :class:`Measurement` out.
+
+The steps of the data flow in order: gray at a working resolution, crack map, impact centre
+(found or given), counts on circles, optional tempered-glass fragment statistics; the result
+is reported in the photo's own pixels. A photo without a crack star gets ``found=False`` and a
+reason, never a made-up count.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._errors import GlassfracError
+from ._load import load_image, to_gray
+
+__all__ = ["Measurement", "analyze"]
+
+
+@dataclasses.dataclass
+class Measurement:
+    """What :func:`analyze` measured; lengths in photo pixels (x right, y down).
+
+    ``crossings`` is the crossing profile n(r) as ``[radius_px, count]`` pairs. Tempered-glass
+    results (``fragments``, ``dicing``) are present when asked for. ``debug`` holds the
+    working-resolution maps for the overlay and is not part of :meth:`to_dict`.
+    """
+
+    file: str | None
+    found: bool
+    reason: str | None = None
+    center_xy: tuple[float, float] | None = None
+    center_given: bool = False
+    center_support: float | None = None
+    n_radial: int | None = None
+    n_radial_interval: tuple[int, int] | None = None
+    n_rings: int | None = None
+    ring_radii_px: list[float] = dataclasses.field(default_factory=list)
+    crossings: list[tuple[float, int]] = dataclasses.field(default_factory=list)
+    crushed_zone_radius_px: float | None = None
+    warnings: list[str] = dataclasses.field(default_factory=list)
+    image_size: tuple[int, int] | None = None
+    working_scale: float | None = None
+    pixel_scale: float | None = None
+    fragments: dict[str, Any] | None = None
+    dicing: dict[str, Any] | None = None
+    seconds: float | None = None
+    debug: Any = dataclasses.field(default=None, repr=False, compare=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON record of ``glassfrac analyze --json``."""
+        out: dict[str, Any] = {
+            "file": self.file,
+            "found": bool(self.found),
+            "reason": self.reason,
+            "center_xy": None if self.center_xy is None else [round(float(v), 2) for v in self.center_xy],
+            "center_given": self.center_given,
+            "center_support": None if self.center_support is None else round(self.center_support, 3),
+            "n_radial": self.n_radial,
+            "n_radial_interval": None if self.n_radial_interval is None else list(self.n_radial_interval),
+            "n_rings": self.n_rings,
+            "ring_radii_px": [round(float(r), 1) for r in self.ring_radii_px],
+            "crossings": [[round(float(r), 1), int(n)] for r, n in self.crossings],
+            "crushed_zone_radius_px": None if self.crushed_zone_radius_px is None else round(self.crushed_zone_radius_px, 1),
+            "warnings": list(self.warnings),
+            "image_size": None if self.image_size is None else list(self.image_size),
+            "working_scale": self.working_scale,
+            "px_per_mm": None if self.pixel_scale is None else self.pixel_scale / 1000.0,
+        }
+        if self.fragments is not None:
+            out["fragments"] = self.fragments
+        if self.dicing is not None:
+            out["dicing"] = self.dicing
+        out["seconds"] = None if self.seconds is None else round(self.seconds, 3)
+        return out
+
+
+def analyze(
+    image: np.ndarray | str | Path,
+    *,
+    center: tuple[float, float] | None = None,
+    pixel_scale: float | None = None,
+    tempered: bool | None = None,
+    max_side: int | None = None,
+    file: str | None = None,
+    keep_debug: bool = False,
+) -> Measurement:
+    """Measure the crack star in ``image`` (an array or an image file path).
+
+    ``center``: the impact (x, y) [photo px, x right, y down], found automatically when None.
+    ``pixel_scale``: photo pixels per metre [px/m]; with it, tempered-glass dicing counts in
+    50 mm x 50 mm squares are reported. ``tempered``: also report fragment statistics (default:
+    when ``pixel_scale`` is given). ``max_side``: longest side of the working image [px]
+    (default 1024). ``keep_debug`` keeps the working maps for :func:`write_overlay`.
+    """
+    from ._cracks import MAX_SIDE, crack_map, working_gray
+    from ._center import find_center
+    from ._count import count_cracks
+
+    t0 = time.perf_counter()
+    if isinstance(image, (str, Path)):
+        file = str(image) if file is None else file
+        image = load_image(image)
+    gray = to_gray(image)
+    if pixel_scale is not None and not (math.isfinite(pixel_scale) and pixel_scale > 0):
+        raise GlassfracError(f"pixel_scale must be > 0 px/m, got {pixel_scale!r}")
+    h0, w0 = gray.shape
+    if center is not None:
+        cx, cy = (float(v) for v in center)
+        if not (0 <= cx < w0 and 0 <= cy < h0):
+            raise GlassfracError(
+                f"center ({cx:g}, {cy:g}) px is outside the {w0} x {h0} px photo; give x,y in "
+                f"pixels from the top-left corner"
+            )
+    m = Measurement(file=file, found=False, image_size=(h0, w0), pixel_scale=pixel_scale,
+                    center_given=center is not None)
+    work, scale = working_gray(gray, max_side=max_side or MAX_SIDE)
+    m.working_scale = round(scale, 6)
+    if float(gray.max() - gray.min()) < 2.0 / 255.0:
+        m.reason = "the photo is uniform (no contrast at all): nothing to measure"
+        return _done(m, t0)
+    cm = crack_map(work, scale=scale)
+    if keep_debug:
+        m.debug = {"crack_map": cm}
+    fraction = float(cm.skeleton.mean())
+    if fraction < 2e-4:
+        m.reason = "no cracks found: the crack map is empty (a crack-free or blurred photo?)"
+        return _done(m, t0)
+    if tempered or (tempered is None and pixel_scale is not None):
+        from ._tempered import fragment_stats
+
+        m.fragments, m.dicing = fragment_stats(cm, pixel_scale=pixel_scale, center=center)
+    if center is None:
+        c = find_center(cm.skeleton, cm.ux, cm.uy)
+        if c is None:
+            m.reason = "no straight crack pieces to locate an impact: not a star crack pattern"
+            return _done(m, t0)
+        m.center_support = c.support
+        wc = c.xy
+        if not (0 <= wc[0] < cm.shape[1] and 0 <= wc[1] < cm.shape[0]):
+            m.reason = (
+                "the crack lines meet outside the photo: the impact is not in the picture "
+                "(give --center if it is)"
+            )
+            return _done(m, t0)
+    else:
+        wc = (cx * scale, cy * scale)
+    m.center_xy = (wc[0] / scale, wc[1] / scale)
+    counts = count_cracks(cm.skeleton, cm.mask, cm.ux, cm.uy, cm.texture, wc)
+    if keep_debug:
+        m.debug["counts"] = counts
+        m.debug["center"] = wc
+    m.warnings += counts.warnings
+    m.crushed_zone_radius_px = counts.crushed_radius / scale
+    m.crossings = [(r / scale, n) for r, n in counts.profile]
+    if center is None and m.center_support is not None and m.center_support < 0.22:
+        m.reason = (
+            f"the crack pieces do not converge on one point (only {100 * m.center_support:.0f}% "
+            "point at the best centre): no star pattern found; give --center to count anyway"
+        )
+        return _done(m, t0)
+    if counts.valid_fraction < 0.6:
+        m.reason = (
+            f"{100 * (1 - counts.valid_fraction):.0f}% of the counting circles fall outside the "
+            "photo: the impact is too close to the edge to count the radials"
+        )
+        return _done(m, t0)
+    if counts.n_radial < 2:
+        m.reason = (
+            f"only {counts.n_radial} crack(s) leave the centre: not a star pattern "
+            "(give --center if the impact is known)"
+        )
+        return _done(m, t0)
+    pts = counts.crossing_points[0] if counts.crossing_points else np.zeros((0, 2))
+    ang = np.sort(np.arctan2(pts[:, 1] - wc[1], pts[:, 0] - wc[0])) if len(pts) else pts
+    widest = float(np.max(np.diff(np.r_[ang, ang[:1] + 2 * math.pi]))) if len(ang) else 2 * math.pi
+    if center is None and widest > 1.25 * math.pi and counts.valid_fraction > 0.97:
+        # An impact sends cracks all round; lines that meet from one side only are scene
+        # edges (or the impact is off the photo, which the visible fraction says).
+        m.reason = (
+            f"the cracks meeting at the best centre all leave it on one side (a gap of "
+            f"{math.degrees(widest):.0f} deg): not a star pattern; give --center to count anyway"
+        )
+        return _done(m, t0)
+    m.found = True
+    m.n_radial = counts.n_radial
+    m.n_radial_interval = counts.interval
+    m.ring_radii_px = [r / scale for r in counts.ring_radii]
+    m.n_rings = len(m.ring_radii_px)
+    spread = counts.interval[1] - counts.interval[0]
+    if spread > max(2, 0.3 * counts.n_radial):
+        m.warnings.append(
+            f"the radial count varies from {counts.interval[0]} to {counts.interval[1]} over the "
+            "counting circles: check the overlay"
+        )
+    if m.center_support is not None and m.center_support < 0.45:
+        m.warnings.append(
+            f"only {100 * m.center_support:.0f}% of the straight crack pieces point at the "
+            "centre: check it on the overlay, or give --center"
+        )
+    return _done(m, t0)
+
+
+def _done(m: Measurement, t0: float) -> Measurement:
+    m.seconds = time.perf_counter() - t0
+    return m

@@ -1,0 +1,110 @@
+"""The impact centre of a star crack pattern: where the straight pieces of the cracks point.
+
+Radial cracks run away from the impact, so their line elements point at it, and they still
+do in an oblique view (a perspective maps lines through a point to lines through its image).
+Scene edges, text, boxes and ring arcs give line elements too, but they do not all point at one
+place. The score of a candidate centre is how sharply the skeleton's line elements (directions
+from the Hessian of the crack map) line up with the rays from it; the best candidate of a grid
+is refined around itself. :func:`segments` gives the straight pieces (OpenCV's probabilistic
+Hough transform) that the overlay draws.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+__all__ = ["Center", "find_center"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Center:
+    """A centre at working resolution: ``xy`` [px], ``support`` (share of crack pixels that
+    point at it within 18 deg), ``n_lines`` (crack pixels used), ``tolerance`` (final grid
+    step [px])."""
+
+    xy: tuple[float, float]
+    support: float
+    n_lines: int
+    tolerance: float
+
+
+def segments(skeleton: np.ndarray) -> np.ndarray:
+    """Straight pieces of the skeleton, (N, 4) as x0, y0, x1, y1 [px]."""
+    import cv2
+
+    diag = math.hypot(*skeleton.shape)
+    min_len = max(8, int(0.02 * diag))
+    lines = cv2.HoughLinesP(
+        skeleton.astype(np.uint8) * 255, 1, np.pi / 360, threshold=max(6, min_len // 2),
+        minLineLength=min_len, maxLineGap=2,
+    )
+    if lines is None:
+        return np.zeros((0, 4), np.float64)
+    return lines.reshape(-1, 4).astype(np.float64)
+
+
+def find_center(
+    skeleton: np.ndarray,
+    ux: np.ndarray,
+    uy: np.ndarray,
+    *,
+    max_points: int = 2500,
+) -> Center | None:
+    """The point the crack line elements converge on, or None without enough crack pixels.
+
+    Each skeleton pixel is a line element (its Hessian direction). A candidate centre scores
+    the mean of ``cos(angle)**8`` between each element and the ray from the candidate to it
+    (1 for a perfect star, 0.27 for directions at random), so only precise alignment counts
+    and one long straight line cannot outvote many radials. A coarse grid over the photo is
+    refined twice around its best cell.
+    """
+    ys, xs = np.nonzero(skeleton)
+    if len(xs) < 30:
+        return None
+    h, w = skeleton.shape
+    diag = math.hypot(h, w)
+    stride = max(1, len(xs) // max_points)
+    px = np.stack([xs[::stride], ys[::stride]], axis=1).astype(np.float32)
+    u = np.stack([ux[ys[::stride], xs[::stride]], uy[ys[::stride], xs[::stride]]], axis=1)
+    r_min = 0.02 * diag
+
+    x, y = px[:, 0], px[:, 1]
+    ux_, uy_ = u[:, 0].astype(np.float32), u[:, 1].astype(np.float32)
+    r_min2 = np.float32(r_min * r_min)
+    inv = np.float32(1.0 / (0.25 * diag))
+
+    def score(cands: np.ndarray) -> np.ndarray:
+        out = np.empty(len(cands), np.float32)
+        for i in range(0, len(cands), 128):
+            c = cands[i:i + 128].astype(np.float32)
+            vx = x[None] - c[:, :1]
+            vy = y[None] - c[:, 1:]
+            d2 = vx * vx + vy * vy
+            cos2 = (vx * ux_ + vy * uy_) ** 2 / (d2 + np.float32(1e-6))
+            cos8 = (cos2 * cos2) ** 2
+            wgt = (d2 > r_min2) / (np.float32(1.0) + np.sqrt(d2) * inv)
+            out[i:i + 128] = (wgt * cos8).sum(-1) / np.maximum(wgt.sum(-1), 1e-6)
+        return out
+
+    step = diag / 40.0
+    gx = np.arange(step / 2, w, step)
+    gy = np.arange(step / 2, h, step)
+    cands = np.stack(np.meshgrid(gx, gy), -1).reshape(-1, 2).astype(np.float32)
+    best = cands[int(np.argmax(score(cands)))]
+    for _ in range(3):
+        offs = np.linspace(-1.5 * step, 1.5 * step, 9)
+        cands = (best + np.stack(np.meshgrid(offs, offs), -1).reshape(-1, 2)).astype(np.float32)
+        s = score(cands)
+        best = cands[int(np.argmax(s))]
+        step /= 4.0
+    v = px - best
+    d = np.sqrt((v * v).sum(-1)) + 1e-6
+    cos = np.abs((v * u).sum(-1)) / d
+    far = d > r_min
+    # Support: the share of crack pixels aligned with the rays within 18 deg (a fifth of them
+    # are, for directions at random).
+    support = float((cos[far] > 0.95).mean()) if far.any() else 0.0
+    return Center((float(best[0]), float(best[1])), support, int(far.sum()), float(step))

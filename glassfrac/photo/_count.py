@@ -1,0 +1,301 @@
+"""Counting around the impact: the crushed zone, radials leaving it, n(r), and the rings.
+
+The crack skeleton is resampled on circles around the centre (polar space, rows angle,
+columns radius) and opened with a short segment along the radius, which keeps what runs
+outwards (radial and branch cracks) and drops rings, scene edges across the rays and specks
+without relying on crack directions (unreliable where wide cracks crowd near the impact).
+Inside the crushed zone the radials cannot be told apart, so its edge is where the long
+radial tracks begin. The radial count is the number of tracks through an annulus just outside
+it: gaps along a crack are closed first (real cracks are broken lines), a track must cross
+half the annulus (specks and flakes do not), and each track counts by its crossings on its
+inner half, so a crack that forks inside the annulus counts once while two that touch count
+twice; the interval comes from stricter and looser track lengths. The crossing profile n(r)
+counts crossings on circles further out; rings are radii where ring-direction pixels cover a
+good part of a turn, read with a tolerance that grows with the radius (oblique views).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+__all__ = ["Counts", "count_cracks"]
+
+RADIAL_COS = 0.57  # |cos| between crack and radius above which a pixel is "radial" (~55 deg)
+RING_COS = 0.5  # below which it is "ring-like" (within 30 deg of the tangent)
+
+
+@dataclasses.dataclass
+class Counts:
+    """Counts at working resolution (radii in working px)."""
+
+    crushed_radius: float
+    count_radii: np.ndarray
+    count_values: np.ndarray
+    n_radial: int
+    interval: tuple[int, int]
+    profile: list[tuple[float, int]]
+    ring_radii: list[float]
+    valid_fraction: float
+    radial_mask: np.ndarray
+    ring_mask: np.ndarray
+    crossing_points: list[np.ndarray]
+    warnings: list[str]
+
+
+def _circle(cx, cy, r, shape):
+    """Sample positions (rows, cols) one pixel of arc apart and whether each is in the image."""
+    n = max(16, int(2 * math.pi * r))
+    t = np.linspace(0, 2 * math.pi, n, endpoint=False)
+    x = cx + r * np.cos(t)
+    y = cy + r * np.sin(t)
+    xi = np.rint(x).astype(np.intp)
+    yi = np.rint(y).astype(np.intp)
+    ok = (xi >= 0) & (yi >= 0) & (xi < shape[1]) & (yi < shape[0])
+    return yi.clip(0, shape[0] - 1), xi.clip(0, shape[1] - 1), ok, t
+
+
+def _runs(hit: np.ndarray, max_run: int) -> tuple[int, np.ndarray]:
+    """Circular runs of True in ``hit``: the number of runs not longer than ``max_run``
+    samples, and the index of each counted run's middle."""
+    if hit.all() or not hit.any():
+        return 0, np.zeros(0, np.intp)
+    shift = int(np.argmin(hit))  # start on a False so no run wraps
+    h = np.roll(hit, -shift).astype(np.int8)
+    edges = np.diff(np.r_[0, h, 0])
+    starts = np.nonzero(edges == 1)[0]
+    stops = np.nonzero(edges == -1)[0]
+    keep = (stops - starts) <= max_run
+    mids = ((starts + stops) // 2)[keep]
+    return int(keep.sum()), (mids + shift) % len(hit)
+
+
+def count_cracks(
+    skeleton: np.ndarray,
+    mask: np.ndarray,
+    ux: np.ndarray,
+    uy: np.ndarray,
+    texture: np.ndarray,
+    center: tuple[float, float],
+    *,
+    crushed_radius: float | None = None,
+) -> Counts:
+    """Count cracks on circles around ``center`` (x, y) [working px]; ``crushed_radius`` [px]
+    overrides the measured crushed zone."""
+    import cv2
+
+    h, w = skeleton.shape
+    cx, cy = center
+    short = min(h, w)
+    yy, xx = np.mgrid[0:h, 0:w]
+    dx = xx - cx
+    dy = yy - cy
+    dist = np.hypot(dx, dy) + 1e-9
+    cosr = np.abs(ux * dx + uy * dy) / dist
+    k3 = np.ones((3, 3), np.uint8)
+    radial = skeleton & (cosr >= RADIAL_COS)
+    ring = skeleton & (cosr <= RING_COS)
+    radial_d = cv2.dilate(radial.astype(np.uint8), k3)
+    ring_d = cv2.dilate(ring.astype(np.uint8), k3).astype(bool)
+    warnings: list[str] = []
+    r_far = float(np.hypot(max(cx, w - cx), max(cy, h - cy)))
+
+    # --- crushed zone: where the radials start -------------------------------------------
+    # Inside the crushed zone the glass is a felt of fine cracks (or an opaque white disc):
+    # the radials cannot be told apart there and emerge at its edge. So the edge is where the
+    # long radial tracks of a wide band around the centre begin (a low percentile of their
+    # inner ends: a few start later, after a gap or as branches).
+    r_a = max(4.0, 0.02 * short)
+    r_b = max(r_a + 10.0, 0.35 * short)
+    closer = cv2.getStructuringElement(cv2.MORPH_RECT, (7, 1))
+    crack_u8 = cv2.dilate(skeleton.astype(np.uint8), k3)
+    if crushed_radius is None:
+        pol, _ = _radial_polar(crack_u8, center, r_b)
+        band = cv2.morphologyEx(pol[:, int(r_a):].astype(np.uint8), cv2.MORPH_CLOSE, closer)
+        _, _, st, _ = cv2.connectedComponentsWithStats(band, connectivity=8)
+        left = st[1:, cv2.CC_STAT_LEFT] + r_a
+        long = st[1:, cv2.CC_STAT_WIDTH] >= 0.05 * short
+        crushed_radius = float(np.percentile(left[long], 20)) if long.any() else 0.0
+        if crushed_radius >= 0.2 * short:
+            warnings.append(
+                "the radial cracks start far from the centre: no clear crushed zone edge "
+                "(dense dicing, a busy scene or a wrong centre); the radial count is unreliable"
+            )
+
+    # --- radial count: crack tracks through an annulus just outside the crushed zone -----
+    # Far enough out that crowded radials are apart, close enough that few have branched.
+    r_in = max(1.1 * crushed_radius + 0.01 * short, r_a + 0.005 * short)
+    r_out = 1.5 * r_in + 0.02 * short
+    pol, ins = _radial_polar(crack_u8, center, r_out)
+    n_theta = pol.shape[0]
+    lo_c, hi_c = int(math.floor(r_in)), int(math.ceil(r_out))
+    band = pol[:, lo_c:hi_c + 1].astype(np.uint8)
+    valid = float(ins[:, lo_c:hi_c + 1].all(axis=1).mean())
+    # A crack broken by a gap along its length (real cracks are broken lines) is one track.
+    gap = max(3, int(round(0.15 * (hi_c - lo_c)))) | 1
+    band = cv2.morphologyEx(band, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_RECT, (gap, 1)))
+    tracks, angles = _tracks(band, 0.5)
+    n_lo, _ = _tracks(band, 0.75)
+    n_hi, _ = _tracks(band, 0.3)
+    scale_up = 1.0 / max(valid, 1e-6)
+    if valid < 0.97:
+        warnings.append(
+            f"the counting circles leave the photo ({100 * (1 - valid):.0f}% of a turn outside); "
+            "the radial count is scaled up from the visible part"
+        )
+    n_radial = int(math.floor(tracks * scale_up + 0.5))
+    interval = (min(int(math.floor(n_lo * scale_up)), n_radial),
+                max(int(math.ceil(n_hi * scale_up)), n_radial))
+    count_radii = np.array([r_in, r_out])
+    counts_arr = np.array([tracks, tracks], float)
+    points = [np.c_[cx + r * np.cos(angles), cy + r * np.sin(angles)] for r in (r_in, r_out)]
+
+    # --- crossing profile n(r) ----------------------------------------------------------
+    profile = []
+    max_run = 14
+    radial_b = radial_d.astype(bool)
+    for r in np.geomspace(r_in, max(r_in * 1.01, r_far), 24):
+        yi, xi, ok, _ = _circle(cx, cy, r, (h, w))
+        if ok.mean() < 0.5:
+            break
+        n, _ = _runs(radial_b[yi, xi] & ok, max_run)
+        profile.append((float(r), int(n)))
+
+    # --- rings ------------------------------------------------------------------------
+    ring_radii = _rings(ring_d, cx, cy, crushed_radius, r_far)
+    return Counts(
+        crushed_radius, count_radii, counts_arr, n_radial, interval, profile, ring_radii,
+        valid, radial, ring, points, warnings,
+    )
+
+
+def _polar(img: np.ndarray, center, r_max: float, n_theta: int):
+    """``img`` resampled on circles: (n_theta, radius [1 px]) arrays of the values and of
+    whether each sample lies inside the image. (``cv2.warpPolar`` leaves the samples outside
+    the image undefined, so the maps are built here and read with a constant border.)"""
+    import cv2
+
+    n_r = int(math.ceil(r_max)) + 1
+    h, w = img.shape[:2]
+    t = (2 * np.pi / n_theta) * np.arange(n_theta, dtype=np.float32)
+    r = np.arange(n_r, dtype=np.float32)
+    mx = (np.float32(center[0]) + np.cos(t)[:, None] * r[None]).astype(np.float32)
+    my = (np.float32(center[1]) + np.sin(t)[:, None] * r[None]).astype(np.float32)
+    pol = cv2.remap(img, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0) > 0
+    ins = (mx > -0.5) & (my > -0.5) & (mx < w - 0.5) & (my < h - 0.5)
+    return pol, ins
+
+
+def _radial_polar(crack: np.ndarray, center, r_max: float):
+    """The crack pixels on circles (rows: angle, about 1 px of arc at ``r_max``; columns:
+    radius [px]) keeping only what runs along the radius: an opening with a short segment
+    along the radius removes ring cracks, scene edges across the rays and specks, and needs
+    no crack direction (unreliable where wide cracks crowd near the impact)."""
+    import cv2
+
+    n_theta = int(min(4096, max(360, math.ceil(2 * math.pi * r_max))))
+    pol, ins = _polar(crack, center, r_max, n_theta)
+    se = cv2.getStructuringElement(cv2.MORPH_RECT, (5, 1))
+    return cv2.morphologyEx(pol.astype(np.uint8), cv2.MORPH_OPEN, se) > 0, ins
+
+
+def _tracks(band: np.ndarray, min_extent: float) -> tuple[int, np.ndarray]:
+    """Cracks through a polar band (rows: angle, columns: radius): the connected pieces that
+    run across at least ``min_extent`` of its width, each counted by its crossings at its
+    inner end, so that a crack that forks inside the band (two crossings that merge when
+    followed inwards) counts once and two cracks that touch count twice. Returns the count and
+    the angles [rad] of the counted crossings."""
+    import cv2
+
+    n_theta, width = band.shape
+    n, labels = cv2.connectedComponents(band, connectivity=8)
+    if n <= 1:
+        return 0, np.zeros(0)
+    # The band wraps around in angle: pieces cut by the 0/2pi seam are one.
+    parent = np.arange(n)
+
+    def find(a):
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    top, bottom = labels[0], labels[-1]
+    for a, b in zip(top[(top > 0) & (bottom > 0)], bottom[(top > 0) & (bottom > 0)]):
+        ra, rb = find(a), find(b)
+        if ra != rb:
+            parent[ra] = rb
+    root = np.array([find(i) for i in range(n)])
+    lab = root[labels]
+    cols = np.broadcast_to(np.arange(width), lab.shape)
+    on = lab > 0
+    ids = lab[on]
+    cmin = np.full(n, width, np.int64)
+    cmax = np.full(n, -1, np.int64)
+    np.minimum.at(cmin, ids, cols[on])
+    np.maximum.at(cmax, ids, cols[on])
+    long = np.nonzero((cmax - cmin + 1) >= min_extent * width)[0]
+    long = long[long > 0]
+    total, angles = 0, []
+    for c in long:
+        # Crossings on the inner half of the piece: the median ignores a flake that touches
+        # it on one circle and a fork further out, and two cracks that touch stay two.
+        c0 = int(cmin[c])
+        reads = []
+        for col in range(c0, max(c0 + 2, c0 + (int(cmax[c]) - c0) // 2)):
+            hit = lab[:, col] == c
+            k, mids = _runs(hit, n_theta)
+            if k:
+                reads.append((k, mids))
+        if not reads:
+            continue
+        k = int(np.median([r[0] for r in reads]))
+        k = max(1, k)
+        total += k
+        mids = next(r[1] for r in reads if r[0] == k) if any(r[0] == k for r in reads) else reads[0][1]
+        angles.extend((2 * math.pi * mids / n_theta).tolist())
+    return total, np.asarray(angles, float)
+
+
+def _disk_edge(radii: np.ndarray, cover: np.ndarray, level: float) -> float:
+    """The largest radius r whose disk part [r/2, r] is covered at least ``level`` on average:
+    a filled disk (crushed glass, converging radials) rather than one thin ring, and not
+    fooled by a flat spot at the very centre."""
+    cs = np.r_[0.0, np.cumsum(cover)]
+    idx = np.arange(len(radii))
+    lo = np.searchsorted(radii, radii / 2)
+    mean = (cs[idx + 1] - cs[lo]) / (idx + 1 - lo)
+    ok = np.nonzero(mean >= level)[0]
+    return float(radii[ok[-1]]) if len(ok) else 0.0
+
+
+def _rings(ring_d, cx, cy, r_crushed, r_far, *, tol=0.07, min_cover=0.3) -> list[float]:
+    """Radii where ring pixels cover at least ``min_cover`` of the visible turn, each within a
+    band of +-``tol`` of the radius (oblique views turn rings into ellipses)."""
+    import cv2
+    from scipy.signal import find_peaks
+
+    n_theta = 720
+    polar, inside = _polar(ring_d.astype(np.uint8), (cx, cy), max(8, r_far), n_theta)
+    n_r = polar.shape[1]
+    cs = np.concatenate([np.zeros((n_theta, 1), np.int32), np.cumsum(polar, axis=1)], axis=1)
+    r = np.arange(n_r)
+    a = np.clip((r * (1 - tol)).astype(int) - 1, 0, n_r)
+    b = np.clip((r * (1 + tol)).astype(int) + 2, 0, n_r)
+    any_hit = (cs[:, b] - cs[:, a]) > 0
+    vis = inside.mean(axis=0)
+    cover = np.where(vis > 0.5, (any_hit & inside).sum(axis=0) / np.maximum(inside.sum(axis=0), 1), 0)
+    cover[: int(1.3 * r_crushed + 4)] = 0
+    peaks, _ = find_peaks(cover, height=min_cover, prominence=0.12,
+                          distance=max(3, int(0.05 * n_r)))
+    out = []
+    for p in peaks:
+        # Peaks closer than the band width are one ring seen twice.
+        if out and p < out[-1] * (1 + 2 * tol):
+            if cover[p] > cover[int(out[-1])]:
+                out[-1] = float(p)
+            continue
+        out.append(float(p))
+    return out

@@ -1,0 +1,207 @@
+"""The crack map of a photograph: which pixels are cracks, their direction and polarity.
+
+A crack seen through glass is a thin line that is lighter than what is behind it where it
+catches the light and darker where it does not, often both in one photo. So the map is a
+Sato-style ridge measure of both polarities (Hessian eigenvalues from scikit-image at two
+scales), with the step-edge response of the scene behind the glass removed (a step gives as much
+curvature as a ridge beside it, but a ridge has no gradient on its centre line), on an image
+normalised by its local contrast so that cracks in shadow count like cracks in the sky. Pixels
+are kept by hysteresis between two thresholds, small blobs dropped, and the result thinned to
+a one-pixel skeleton. Big photos are reduced to a working resolution first in a way that keeps
+thin cracks at full contrast (a max-pool of the top-hat and black-hat residues).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+__all__ = ["CrackMap", "crack_map", "working_gray"]
+
+# Working resolution: the long side is brought into this range. Below it, 1-px cracks of a
+# small photo merge when radials crowd near the centre; above it, the analysis gets slow and
+# gains nothing that the crack-preserving reduction has not kept.
+MIN_SIDE = 640
+MAX_SIDE = 1024
+
+
+@dataclasses.dataclass
+class CrackMap:
+    """Crack pixels at the working resolution (``scale`` working px per photo px).
+
+    ``ridge`` is the ridge strength (in units of local contrast), ``mask`` the kept crack pixels,
+    ``skeleton`` their one-pixel centre lines, ``ux, uy`` the unit crack direction (x right, y
+    down; sign arbitrary), ``polarity`` +1 for light cracks, -1 for dark ones, 0 elsewhere;
+    ``texture`` where the image is busy with fine structure in all directions (crushed glass):
+    the smoothed total curvature at the finest scale, in units of the high threshold.
+    """
+
+    gray: np.ndarray
+    ridge: np.ndarray
+    mask: np.ndarray
+    skeleton: np.ndarray
+    ux: np.ndarray
+    uy: np.ndarray
+    polarity: np.ndarray
+    texture: np.ndarray
+    scale: float
+    threshold: tuple[float, float]
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.gray.shape
+
+
+def working_gray(gray: np.ndarray, *, max_side: int = MAX_SIDE, min_side: int = MIN_SIDE):
+    """``gray`` (float32, [0, 1]) brought to the working resolution; returns (image, scale).
+
+    Reduction by area averaging would wash a 2-px crack of a 12 MP photo down to a third of its
+    contrast; adding back the max-pooled top-hat and black-hat residues keeps it whole.
+    """
+    import cv2
+
+    h, w = gray.shape
+    long = max(h, w)
+    if long > max_side:
+        scale = max_side / long
+        size = (max(2, round(w * scale)), max(2, round(h * scale)))
+        f = 1.0 / scale
+        k = int(math.ceil(f)) | 1
+        se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k + 2, k + 2))
+        top = cv2.morphologyEx(gray, cv2.MORPH_TOPHAT, se)
+        black = cv2.morphologyEx(gray, cv2.MORPH_BLACKHAT, se)
+        box = cv2.getStructuringElement(cv2.MORPH_RECT, (k, k))
+        area = lambda a: cv2.resize(a, size, interpolation=cv2.INTER_AREA)  # noqa: E731
+        top_max = area(cv2.dilate(top, box))
+        black_max = area(cv2.dilate(black, box))
+        small = area(gray) + (top_max - area(top)) - (black_max - area(black))
+        return np.clip(small, 0.0, 1.0).astype(np.float32), size[0] / w
+    if long < min_side:
+        scale = min_side / long
+        size = (max(2, round(w * scale)), max(2, round(h * scale)))
+        return cv2.resize(gray, size, interpolation=cv2.INTER_CUBIC).clip(0, 1), size[0] / w
+    return gray, 1.0
+
+
+def _normalise(gray: np.ndarray) -> tuple[np.ndarray, float]:
+    """Weber contrast against the local light level; returns (image, noise sigma in it).
+
+    Uneven light multiplies everything, cracks included, so dividing by the local mean makes a
+    crack in shadow as strong as one in the sun; the offset stops the near-black parts of a
+    photo (a dashboard, the night) from having their noise blown up.
+    """
+    import cv2
+
+    h, w = gray.shape
+    k = max(15, int(0.04 * max(h, w))) | 1
+    mean = cv2.blur(cv2.blur(gray, (k, k)), (k, k))
+    norm = gray / (mean + 0.15)
+    fine = norm - cv2.GaussianBlur(norm, (0, 0), 1.0)
+    # Noise from the flattest twentieth of the photo: elsewhere cracks and scene dominate the
+    # fine residue (a dicing pattern is all cracks).
+    local = np.sqrt(np.maximum(cv2.blur(fine * fine, (15, 15)), 0.0))
+    noise = float(np.percentile(local[::4, ::4], 5)) / 0.45
+    return norm, noise
+
+
+def crack_map(
+    gray: np.ndarray,
+    *,
+    sigmas: tuple[float, ...] = (1.0, 1.8, 3.0),
+    high: float | None = None,
+    low: float | None = None,
+    min_size: int | None = None,
+    scale: float = 1.0,
+    polarity: str = "both",
+) -> CrackMap:
+    """Crack map of a working-resolution gray image (float32 in [0, 1]).
+
+    ``sigmas`` are the ridge scales [px]; ``high`` and ``low`` the hysteresis thresholds on the
+    ridge strength (Weber contrast: 0.1 is a crack 10 % lighter or darker than the light
+    around it; default from the noise of the photo, at least 0.04 and 0.015); ``min_size`` [px] drops crack blobs smaller than this (default 0.6 % of the
+    image diagonal); ``scale`` is recorded (working px per photo px); ``polarity`` is
+    ``"both"``, ``"dark"`` or ``"light"`` (with one polarity, the strips of glass between dense
+    dark cracks are not mistaken for light cracks competing with them).
+    """
+    import cv2
+    from skimage.feature import hessian_matrix, hessian_matrix_eigvals
+    from skimage.filters import apply_hysteresis_threshold
+    from skimage.morphology import skeletonize
+
+    norm, noise = _normalise(gray)
+    if high is None:
+        high = max(0.04, 1.5 * noise)
+    if low is None:
+        low = min(0.5 * high, max(0.015, 0.6 * noise))
+    best = np.zeros(gray.shape, np.float32)
+    pol = np.zeros(gray.shape, np.int8)
+    ux = np.zeros(gray.shape, np.float32)
+    uy = np.zeros(gray.shape, np.float32)
+    texture = None
+    for s in sigmas:
+        hrr, hrc, hcc = hessian_matrix(norm, s, mode="reflect", order="rc", use_gaussian_derivatives=False)
+        l1, l2 = hessian_matrix_eigvals([hrr, hrc, hcc])  # l1 >= l2
+        if texture is None:
+            energy = (s * s * (np.abs(l1) + np.abs(l2))).astype(np.float32)
+            texture = cv2.GaussianBlur(energy, (0, 0), 3.0 * s) / np.float32(high)
+        smooth = cv2.GaussianBlur(norm, (0, 0), s)
+        gx = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
+        gy = cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+        grad = np.sqrt(gx * gx + gy * gy)
+        s2 = s * s
+        bright = s2 * (-l2 - np.abs(l1)) - s * grad
+        dark = s2 * (l1 - np.abs(l2)) - s * grad
+        # A light crack has dark side lobes in the Hessian (and a dark one light lobes), at
+        # about half its strength: a response beside a stronger one of the other polarity is
+        # such a lobe, not a crack.
+        se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * math.ceil(2.5 * s) + 1,) * 2)
+        bright_max = cv2.dilate(bright.astype(np.float32), se)
+        dark_max = cv2.dilate(dark.astype(np.float32), se)
+        if polarity == "both":
+            bright = np.where(bright > dark_max, bright, 0.0)
+            dark = np.where(dark > bright_max, dark, 0.0)
+        elif polarity == "dark":
+            bright = np.zeros_like(bright)
+        elif polarity == "light":
+            dark = np.zeros_like(dark)
+        else:
+            raise ValueError(f"polarity must be 'both', 'dark' or 'light', got {polarity!r}")
+        strength = np.maximum(bright, dark).astype(np.float32)
+        better = strength > best
+        best = np.where(better, strength, best)
+        pol = np.where(better, np.where(bright >= dark, 1, -1), pol).astype(np.int8)
+        # Along-crack direction: the eigenvector of the smaller-magnitude eigenvalue.
+        phi = 0.5 * np.arctan2(2.0 * hrc, hrr - hcc)  # eigenvector of l1 in (row, col)
+        along = np.where(bright >= dark, phi, phi + np.pi / 2)
+        ux = np.where(better, np.sin(along), ux).astype(np.float32)
+        uy = np.where(better, np.cos(along), uy).astype(np.float32)
+    ridge = np.maximum(best, 0.0)
+    # The borders of the image are edges of the filters' padding, not cracks.
+    m = int(math.ceil(2 * max(sigmas))) + 1
+    ridge[:m] = ridge[-m:] = 0
+    ridge[:, :m] = ridge[:, -m:] = 0
+    mask = apply_hysteresis_threshold(ridge, low, high)
+    diag = math.hypot(*gray.shape)
+    if min_size is None:
+        min_size = max(10, int(0.006 * diag))
+    mask = _drop_small(mask, min_size)
+    # A crack wider than the finest scale gives a ridge on each of its two edges at that
+    # scale, with a weaker centre line: closing the gap keeps its skeleton one line.
+    se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+    mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, se).astype(bool)
+    skeleton = skeletonize(mask)
+    pol = np.where(mask, pol, 0).astype(np.int8)
+    return CrackMap(gray, ridge, mask, skeleton, ux, uy, pol, texture, scale, (high, low))
+
+
+def _drop_small(mask: np.ndarray, min_size: int) -> np.ndarray:
+    """Keep the connected crack blobs whose bounding box reaches ``min_size`` [px]."""
+    import cv2
+
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    extent = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT])
+    keep = extent >= min_size
+    keep[0] = False
+    return keep[labels]

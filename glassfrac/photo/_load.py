@@ -1,0 +1,152 @@
+"""Reading photographs: decode any common image file the way a camera meant it to be seen.
+
+OpenCV decodes the pixels (8 and 16 bit, gray, RGB, RGBA, as stored); Pillow reads only the
+EXIF orientation tag, and decides whether a file whose end marker is missing is truncated (it
+refuses truncated data, where OpenCV silently fills the rest with gray). Errors are
+:class:`GlassfracError` with the file name, what was expected and what to do.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+
+from .._errors import GlassfracError
+
+__all__ = ["load_image", "to_gray"]
+
+_JPEG_EOI = b"\xff\xd9"
+_PNG_IEND = b"IEND\xaeB`\x82"
+
+
+def load_image(path: str | Path) -> np.ndarray:
+    """The pixels of the image file ``path``, EXIF orientation applied.
+
+    Returns (rows, cols) for gray images, else (rows, cols, 3) RGB or (rows, cols, 4) RGBA, in
+    the file's own dtype (uint8 or uint16; float32 for floating-point TIFF/EXR).
+    """
+    import cv2
+
+    path = Path(path)
+    if not path.exists():
+        raise GlassfracError(f"photo {str(path)!r} does not exist; check the path")
+    if not path.is_file():
+        raise GlassfracError(f"photo {str(path)!r} is not a file (expected an image file)")
+    data = path.read_bytes()
+    if not data:
+        raise GlassfracError(f"photo {str(path)!r} is empty (0 bytes); expected an image file")
+    buf = np.frombuffer(data, np.uint8)
+    image = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+    _check_complete(path, data)
+    if image is None or image.size == 0:
+        raise GlassfracError(
+            f"photo {str(path)!r} is not an image OpenCV can read (expected JPEG, PNG, TIFF, "
+            f"BMP or WebP; the file starts with {data[:8]!r})"
+        )
+    if image.ndim == 3:
+        if image.shape[2] == 1:
+            image = image[:, :, 0]
+        elif image.shape[2] == 3:
+            image = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+        elif image.shape[2] == 4:
+            image = cv2.cvtColor(image, cv2.COLOR_BGRA2RGBA)
+    return np.ascontiguousarray(_orient(image, _exif_orientation(data)))
+
+
+def _check_complete(path: Path, data: bytes) -> None:
+    """Refuse truncated JPEG and PNG files; Pillow decides when the end marker is missing."""
+    tail = data[-4096:].rstrip(b"\x00\r\n ")
+    if data[:2] == b"\xff\xd8":
+        if tail.endswith(_JPEG_EOI):
+            return
+    elif data[:8] == b"\x89PNG\r\n\x1a\n":
+        if tail.endswith(_PNG_IEND):
+            return
+    else:
+        return
+    from PIL import Image
+
+    try:
+        with Image.open(io.BytesIO(data)) as im:
+            im.load()
+    except (OSError, SyntaxError, ValueError) as e:
+        raise GlassfracError(
+            f"photo {str(path)!r} is truncated or damaged ({e}); copy the file again from its "
+            f"source"
+        ) from None
+
+
+def _exif_orientation(data: bytes) -> int:
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(io.BytesIO(data)) as im:
+            return int(im.getexif().get(0x0112, 1) or 1)
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError):
+        return 1
+
+
+def _orient(image: np.ndarray, orientation: int) -> np.ndarray:
+    """Apply EXIF orientation 1-8 (the transform that makes the stored pixels upright)."""
+    if orientation == 2:
+        return image[:, ::-1]
+    if orientation == 3:
+        return image[::-1, ::-1]
+    if orientation == 4:
+        return image[::-1]
+    if orientation == 5:
+        return np.swapaxes(image, 0, 1)
+    if orientation == 6:
+        return np.rot90(image, -1)
+    if orientation == 7:
+        return np.rot90(image, 1)[::-1, ::-1]
+    if orientation == 8:
+        return np.rot90(image, 1)
+    return image
+
+
+def to_gray(image: np.ndarray) -> np.ndarray:
+    """Luminance in [0, 1] as float32 (rows, cols) from gray, RGB or RGBA of any dtype.
+
+    Fully transparent pixels of an RGBA image take the median of the opaque ones, so a cut-out
+    photo does not show its transparent margin as a hard edge.
+    """
+    import cv2
+
+    a = np.asarray(image)
+    if a.ndim not in (2, 3) or (a.ndim == 3 and a.shape[2] not in (1, 3, 4)):
+        raise GlassfracError(
+            f"expected an image of shape (rows, cols), (rows, cols, 3) or (rows, cols, 4), "
+            f"got shape {a.shape}"
+        )
+    if a.shape[0] < 2 or a.shape[1] < 2:
+        raise GlassfracError(f"expected an image of at least 2 x 2 pixels, got shape {a.shape}")
+    if a.dtype == np.bool_:
+        a = a.astype(np.float32)
+    elif np.issubdtype(a.dtype, np.integer):
+        a = a.astype(np.float32) / float(np.iinfo(a.dtype).max if a.dtype != np.int32 else 65535)
+    else:
+        a = a.astype(np.float32)
+        if not np.isfinite(a).all():
+            a = np.nan_to_num(a, nan=0.0, posinf=1.0, neginf=0.0)
+        hi = float(a.max()) if a.size else 1.0
+        if hi > 1.0:
+            a = a / hi
+    alpha = None
+    if a.ndim == 3:
+        if a.shape[2] == 4:
+            alpha = a[:, :, 3]
+            a = a[:, :, :3]
+        if a.shape[2] == 3:
+            a = cv2.cvtColor(np.ascontiguousarray(a), cv2.COLOR_RGB2GRAY)
+        else:
+            a = a[:, :, 0]
+    a = np.clip(a, 0.0, 1.0)
+    if alpha is not None:
+        clear = alpha <= 0.0
+        if clear.any() and not clear.all():
+            a = a.copy()
+            a[clear] = np.median(a[~clear])
+    return np.ascontiguousarray(a, dtype=np.float32)

@@ -1,0 +1,104 @@
+"""The debug overlay: one PNG that shows what was counted, so a person can judge the number.
+
+Drawn on the dimmed working image: crack pixels coloured by what they counted as (green
+radial, blue ring, gray other), the centre (red cross), the crushed zone (orange circle), the
+counting circles (yellow) with a red dot at each crossing counted, the rings found (cyan), and
+a caption with the count, its interval and the warnings. Without a star, the caption gives the
+reason.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .._errors import GlassfracError
+
+__all__ = ["render_overlay", "write_overlay"]
+
+
+def render_overlay(measurement) -> np.ndarray:
+    """The overlay of a :class:`Measurement` made with ``keep_debug=True``, as uint8 RGB at
+    the working resolution."""
+    import cv2
+
+    dbg = measurement.debug
+    if not dbg or "crack_map" not in dbg:
+        raise GlassfracError(
+            "this measurement kept no working maps; call analyze(..., keep_debug=True) to draw "
+            "its overlay"
+        )
+    cm = dbg["crack_map"]
+    base = (cm.gray * 0.55 * 255).astype(np.uint8)
+    img = np.stack([base] * 3, axis=-1)
+    img[cm.skeleton] = (150, 150, 150)
+    counts = dbg.get("counts")
+    s = cm.scale
+    if counts is not None:
+        img[counts.ring_mask] = (60, 140, 255)
+        img[counts.radial_mask] = (40, 220, 40)
+        cx, cy = dbg["center"]
+        c = (int(round(cx)), int(round(cy)))
+        for r in counts.count_radii[[0, -1]]:
+            cv2.circle(img, c, int(round(r)), (255, 230, 0), 1, cv2.LINE_AA)
+        for pts in counts.crossing_points[:1] + counts.crossing_points[-1:]:
+            for x, y in pts:
+                cv2.circle(img, (int(round(x)), int(round(y))), 3, (255, 40, 40), -1, cv2.LINE_AA)
+        if counts.crushed_radius > 0:
+            cv2.circle(img, c, int(round(counts.crushed_radius)), (255, 140, 0), 2, cv2.LINE_AA)
+        for r in counts.ring_radii:
+            cv2.circle(img, c, int(round(r)), (0, 230, 230), 1, cv2.LINE_AA)
+        arm = max(6, int(0.015 * max(img.shape)))
+        cv2.line(img, (c[0] - arm, c[1]), (c[0] + arm, c[1]), (255, 0, 0), 2, cv2.LINE_AA)
+        cv2.line(img, (c[0], c[1] - arm), (c[0], c[1] + arm), (255, 0, 0), 2, cv2.LINE_AA)
+    m = measurement
+    if m.found:
+        lines = [
+            f"radials: {m.n_radial} (range {m.n_radial_interval[0]}-{m.n_radial_interval[1]})"
+            f"   rings: {m.n_rings}",
+            f"centre ({m.center_xy[0]:.0f}, {m.center_xy[1]:.0f}) px"
+            + ("" if m.center_support is None else f", {100 * m.center_support:.0f}% of cracks point at it")
+            + ("  [given]" if m.center_given else ""),
+        ]
+    else:
+        lines = [f"NOT FOUND: {m.reason}"]
+    if m.dicing and m.dicing.get("count") is not None:
+        lines.append(f"dicing: {m.dicing['count']:.1f} fragments in the sparsest 50x50 mm square")
+    lines += [f"! {w}" for w in m.warnings]
+    fs = max(0.4, img.shape[1] / 1800)
+    y = int(28 * fs / 0.6)
+    for text in lines:
+        for chunk in _wrap(text, int(img.shape[1] / (11 * fs))):
+            cv2.putText(img, chunk, (10, y), cv2.FONT_HERSHEY_SIMPLEX, fs, (0, 0, 0), 4, cv2.LINE_AA)
+            cv2.putText(img, chunk, (10, y), cv2.FONT_HERSHEY_SIMPLEX, fs, (255, 255, 255), 1,
+                        cv2.LINE_AA)
+            y += int(24 * fs / 0.6)
+    del s
+    return img
+
+
+def _wrap(text: str, width: int) -> list[str]:
+    out, line = [], ""
+    for word in text.split():
+        if line and len(line) + 1 + len(word) > width:
+            out.append(line)
+            line = word
+        else:
+            line = f"{line} {word}".strip()
+    return out + ([line] if line else [])
+
+
+def write_overlay(measurement, path: str | Path) -> Path:
+    """Write the overlay of ``measurement`` as a PNG at ``path`` (the folder must exist)."""
+    import cv2
+
+    path = Path(path)
+    if path.suffix.lower() != ".png":
+        raise GlassfracError(f"overlays are PNG files: expected a .png path, got {str(path)!r}")
+    if not path.parent.is_dir():
+        raise GlassfracError(f"the folder {str(path.parent)!r} for the overlay does not exist")
+    img = render_overlay(measurement)
+    if not cv2.imwrite(str(path), cv2.cvtColor(img, cv2.COLOR_RGB2BGR)):
+        raise GlassfracError(f"could not write the overlay {str(path)!r}")
+    return path

@@ -1,0 +1,132 @@
+"""Tempered glass: fragments between the cracks, their sizes, and the EN 12150-1 dicing count.
+
+Fragments are the connected regions of pixels that are neither on the crack map nor on a
+local dark-line threshold, after gaps in the crack lines are closed along four directions
+(4-connected, so a diagonal gap in a
+crack line does not merge two fragments), excluding those that touch the photo's border (the
+background around the pane, or fragments cut by the frame). EN 12150-1 (fragmentation test,
+clause 8) counts the fragments in the 50 mm x 50 mm square with the fewest of them, outside a
+100 mm radius around the impact and a 25 mm band along the edges; fragments cut by the square's
+edge count as halves. With a pixel scale that count is reported; the size distribution is in
+px^2 and, with a scale, in mm^2.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+__all__ = ["fragment_stats"]
+
+SQUARE_M = 0.050  # side of the counting square [m]
+IMPACT_EXCLUSION_M = 0.100  # radius kept out around the impact [m]
+EDGE_EXCLUSION_M = 0.025  # band kept out along the pane's edge [m]
+
+
+def fragment_stats(cm, *, pixel_scale: float | None = None, center=None):
+    """Fragment statistics of a crack map; ``pixel_scale`` [photo px/m], ``center`` (x, y)
+    [photo px]. Returns (fragments dict, dicing dict or None)."""
+    import cv2
+
+    s = cm.scale
+    # Dicing cracks are faint dark hairlines packed a few pixels apart: a local dark-line
+    # threshold closes fragment outlines far better than the ridge map made for star cracks.
+    g8 = (cm.gray * 255).astype(np.uint8)
+    block = max(15, int(0.02 * max(g8.shape))) | 1
+    dark = cv2.adaptiveThreshold(g8, 1, cv2.ADAPTIVE_THRESH_GAUSSIAN_C, cv2.THRESH_BINARY_INV,
+                                 block, 4)
+    crack = np.maximum(dark, cm.mask.astype(np.uint8))
+    # Dicing cracks photograph as broken lines: a gap of a pixel or two would merge two
+    # fragments, so gaps are closed along the four line directions before labelling (a plain
+    # square closing would also fill the small fragments themselves).
+    closed = crack.copy()
+    for k in _line_kernels(5):
+        closed = np.maximum(closed, cv2.morphologyEx(crack, cv2.MORPH_CLOSE, k))
+    crack = closed
+    n, labels, stats, cents = cv2.connectedComponentsWithStats(1 - crack, connectivity=4)
+    h, w = labels.shape
+    x0, y0 = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_TOP]
+    x1 = x0 + stats[:, cv2.CC_STAT_WIDTH]
+    y1 = y0 + stats[:, cv2.CC_STAT_HEIGHT]
+    area = stats[:, cv2.CC_STAT_AREA].astype(np.float64)
+    inner = (x0 > 0) & (y0 > 0) & (x1 < w) & (y1 < h)
+    # Below ~3x3 px a "fragment" is a gap between two crack pixels, not glass.
+    inner &= area >= 9
+    inner[0] = False
+    areas_px = area[inner] / (s * s)  # back to photo pixels
+    frag: dict[str, Any] = {"count": int(inner.sum())}
+    if len(areas_px):
+        q = np.percentile(areas_px, [10, 50, 90])
+        frag["area_px2"] = {"p10": float(q[0]), "median": float(q[1]), "p90": float(q[2])}
+        if pixel_scale:
+            mm2 = areas_px / (pixel_scale / 1000.0) ** 2
+            q = np.percentile(mm2, [10, 50, 90])
+            frag["area_mm2"] = {"p10": float(q[0]), "median": float(q[1]), "p90": float(q[2])}
+            edges = np.geomspace(max(mm2.min(), 1e-3), mm2.max() * 1.0001, 13)
+            hist, _ = np.histogram(mm2, edges)
+            frag["histogram_mm2"] = {"edges": edges.tolist(), "counts": hist.tolist()}
+    if not pixel_scale:
+        return frag, None
+    return frag, _dicing(labels, inner, cents, (x0, y0, x1, y1), pixel_scale * s, center, s)
+
+
+def _line_kernels(n: int) -> list[np.ndarray]:
+    """Line structuring elements of length ``n`` [px]: horizontal, vertical, two diagonals."""
+    h = np.zeros((n, n), np.uint8)
+    h[n // 2] = 1
+    return [h, h.T.copy(), np.eye(n, dtype=np.uint8), np.fliplr(np.eye(n, dtype=np.uint8)).copy()]
+
+
+def _dicing(labels, inner, cents, boxes, px_per_m, center, s) -> dict[str, Any]:
+    """The 50 mm square with the fewest fragments (working px; ``px_per_m`` at working res)."""
+    h, w = labels.shape
+    side = SQUARE_M * px_per_m
+    edge = EDGE_EXCLUSION_M * px_per_m
+    # The pane: the box around the inner fragments (the photo's border is not the pane's).
+    ys, xs = np.nonzero(inner[labels])
+    if len(xs) == 0:
+        return {"count": None, "reason": "no fragments found"}
+    px0, px1 = xs.min() + edge, xs.max() - edge
+    py0, py1 = ys.min() + edge, ys.max() - edge
+    if px1 - px0 < side or py1 - py0 < side:
+        return {
+            "count": None,
+            "reason": f"the pane ({(xs.max() - xs.min()) / px_per_m * 1e3:.0f} mm wide at this "
+            "scale) has no room for a 50 mm square 25 mm from its edges: check --px-per-mm",
+        }
+    idx = np.nonzero(inner)[0]
+    cx, cy = cents[idx, 0], cents[idx, 1]
+    step = max(1.0, side / 10)
+    best = None
+    imp = None if center is None else (center[0] * s, center[1] * s)
+    for y in np.arange(py0, py1 - side + 1e-9, step):
+        for x in np.arange(px0, px1 - side + 1e-9, step):
+            if imp is not None:
+                # Nearest point of the square to the impact must be outside the exclusion.
+                nx = min(max(imp[0], x), x + side)
+                ny = min(max(imp[1], y), y + side)
+                if math.hypot(nx - imp[0], ny - imp[1]) < IMPACT_EXCLUSION_M * px_per_m:
+                    continue
+            n = int(((cx >= x) & (cx < x + side) & (cy >= y) & (cy < y + side)).sum())
+            if best is None or n < best[0]:
+                best = (n, x, y)
+    if best is None:
+        return {"count": None, "reason": "no 50 mm square fits outside the 100 mm impact zone"}
+    _, x, y = best
+    # Exact EN 12150-1 count in the chosen square: whole fragments 1, cut ones 1/2.
+    xi0, yi0 = int(round(x)), int(round(y))
+    xi1, yi1 = int(round(x + side)), int(round(y + side))
+    win = labels[yi0:yi1, xi0:xi1]
+    present = np.unique(win)
+    present = present[inner[present]]
+    bx0, by0, bx1, by1 = (b[present] for b in boxes)
+    whole = (bx0 >= xi0) & (by0 >= yi0) & (bx1 <= xi1) & (by1 <= yi1)
+    count = float(whole.sum() + 0.5 * (~whole).sum())
+    return {
+        "count": count,
+        "square_xywh_px": [float(x / s), float(y / s), float(side / s), float(side / s)],
+        "rule": "EN 12150-1: fewest fragments in a 50 x 50 mm square, 100 mm from the impact "
+        "and 25 mm from the edges; cut fragments count 1/2",
+    }

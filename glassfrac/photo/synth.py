@@ -1,0 +1,446 @@
+"""Photo-realistic synthetic photographs of crack patterns, with their ground truth.
+
+:func:`render_photo` lays a :class:`~glassfrac.pattern.CrackPattern` over a scene seen through
+the glass (scikit-image's sample photographs, gradients, blurred scenes) and adds what real
+photos of broken windows have: cracks lighter and darker than the scene (both in one photo,
+flipping along a crack), widths and contrasts that vary, glints, a whitened crushed zone full of
+fine cracks at the impact, small flakes, uneven light and vignetting, a perspective tilt (rings
+become ellipses), text, boxes and watermarks stamped on the image, blur, sensor noise and JPEG
+compression. :data:`LEVELS` goes from ``"easy"`` to ``"extreme"``. The truth is measured on
+the rendered geometry: the impact centre in pixels, the radial count as the crossings of the
+radial and branch cracks with a circle just outside the crushed zone (what the analysis counts),
+and the ring radii.
+
+:func:`handmade_star` is a small NumPy star (radials, branches, rings) for tests and examples
+that do not need the JAX generator of :mod:`glassfrac.pattern`.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import Any
+
+import numpy as np
+
+from .._errors import GlassfracError
+from ..pattern import Crack, CrackPattern, rectangle
+
+__all__ = ["LEVELS", "render_photo", "handmade_star"]
+
+# Each level: ranges (lo, hi) drawn uniformly, or fixed values.
+LEVELS: dict[str, dict[str, Any]] = {
+    "easy": dict(
+        background=("gradient", "flat"), scene_blur=(8, 12), polarity="single",
+        contrast=(0.35, 0.6), width=(1.6, 3.0), noise=(0.002, 0.006), blur=(0.0, 0.4),
+        jpeg=(90, 95), crushed=(0.015, 0.03), perspective=0.0, text=0, boxes=0,
+        watermark=False, flakes=0, glints=0, vignette=(0.0, 0.1), light=(0.0, 0.1),
+        offset=0.08,
+    ),
+    "medium": dict(
+        background=("blurred", "gradient"), scene_blur=(4, 10), polarity="mixed",
+        contrast=(0.25, 0.5), width=(1.3, 2.6), noise=(0.005, 0.012), blur=(0.3, 0.7),
+        jpeg=(75, 90), crushed=(0.02, 0.045), perspective=0.04, text=1, boxes=0,
+        watermark=False, flakes=30, glints=10, vignette=(0.1, 0.25), light=(0.1, 0.3),
+        offset=0.12,
+    ),
+    "hard": dict(
+        background=("blurred", "scene"), scene_blur=(0, 4), polarity="flipping",
+        contrast=(0.16, 0.4), width=(1.1, 2.3), noise=(0.01, 0.02), blur=(0.5, 0.9),
+        jpeg=(60, 80), crushed=(0.03, 0.06), perspective=0.09, text=3, boxes=2,
+        watermark=True, flakes=70, glints=25, vignette=(0.2, 0.4), light=(0.2, 0.45),
+        offset=0.15,
+    ),
+    "extreme": dict(
+        background=("scene",), scene_blur=(0, 2), polarity="flipping",
+        contrast=(0.1, 0.3), width=(0.9, 2.0), noise=(0.015, 0.03), blur=(0.7, 1.1),
+        jpeg=(45, 65), crushed=(0.035, 0.07), perspective=0.14, text=5, boxes=3,
+        watermark=True, flakes=140, glints=40, vignette=(0.3, 0.5), light=(0.35, 0.6),
+        offset=0.18,
+    ),
+}
+
+_SCENES = (
+    "astronaut", "coffee", "chelsea", "rocket", "clock", "camera", "coins", "moon",
+    "page", "brick", "grass", "gravel", "hubble_deep_field", "retina", "immunohistochemistry",
+    "text", "cell", "colorwheel",
+)
+
+_WORDS = ("IMG_4031", "2023-05-14 10:32", "(c) glass lab", "SAMPLE", "test 7B", "Fig. 3",
+          "impact #12", "cam 2", "DSC00871.JPG", "scale 1:10", "shot 4/20")
+
+
+@functools.lru_cache(maxsize=None)
+def _scene(name: str) -> np.ndarray:
+    import skimage.data
+
+    img = getattr(skimage.data, name)()
+    img = np.asarray(img)
+    if img.dtype != np.uint8:
+        img = (255 * (img.astype(np.float64) / max(1.0, float(img.max())))).astype(np.uint8)
+    if img.ndim == 2:
+        img = np.stack([img] * 3, axis=-1)
+    return np.ascontiguousarray(img[:, :, :3])
+
+
+def _uniform(rng, spec):
+    if isinstance(spec, tuple):
+        return float(rng.uniform(*spec))
+    return float(spec)
+
+
+def _background(rng, kind: str, size, blur_range) -> np.ndarray:
+    import cv2
+
+    h, w = size
+    if kind in ("flat", "gradient"):
+        a, b = rng.uniform(0.05, 0.95, size=2)
+        if kind == "flat":
+            b = a + rng.uniform(-0.1, 0.1)
+        ang = rng.uniform(0, 2 * np.pi)
+        yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+        t = ((xx - w / 2) * np.cos(ang) + (yy - h / 2) * np.sin(ang)) / max(h, w) + 0.5
+        g = a + (b - a) * t
+        tint = rng.uniform(0.85, 1.0, size=3)
+        return np.clip(g[..., None] * tint, 0, 1).astype(np.float32)
+    img = _scene(_SCENES[rng.integers(len(_SCENES))])
+    ih, iw = img.shape[:2]
+    # A random crop at the photo's aspect ratio, zoomed to fill it.
+    frac = rng.uniform(0.5, 1.0)
+    ch = int(min(ih, iw * h / w) * frac)
+    cw = int(ch * w / h)
+    y0 = rng.integers(0, ih - ch + 1)
+    x0 = rng.integers(0, iw - cw + 1)
+    crop = img[y0:y0 + ch, x0:x0 + cw]
+    if rng.random() < 0.5:
+        crop = crop[:, ::-1]
+    out = cv2.resize(crop, (w, h), interpolation=cv2.INTER_LINEAR).astype(np.float32) / 255.0
+    sb = _uniform(rng, blur_range) * max(h, w) / 1000.0
+    if kind == "blurred" and sb < 2:
+        sb = 2.0 * max(h, w) / 1000.0
+    if sb > 0.3:
+        out = cv2.GaussianBlur(out, (0, 0), sb)
+    return out
+
+
+def _homography(rng, size, amount: float) -> np.ndarray:
+    import cv2
+
+    h, w = size
+    src = np.float32([[0, 0], [w, 0], [w, h], [0, h]])
+    if amount <= 0:
+        return np.eye(3)
+    d = rng.uniform(-amount, amount, size=(4, 2)) * np.float32([w, h])
+    # A tilt rather than a random warp: opposite sides shrink together.
+    tilt = rng.uniform(-amount, amount, size=2)
+    d[:, 0] += np.float32([tilt[0], -tilt[0], -tilt[0], tilt[0]]) * w * 0.5
+    d[:, 1] += np.float32([tilt[1], tilt[1], -tilt[1], -tilt[1]]) * h * 0.5
+    return cv2.getPerspectiveTransform(src, (src + d).astype(np.float32)).astype(np.float64)
+
+
+def _project(hm: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    p = np.c_[pts, np.ones(len(pts))] @ hm.T
+    return p[:, :2] / p[:, 2:3]
+
+
+def render_photo(
+    pattern: CrackPattern,
+    *,
+    seed: int,
+    level: str = "medium",
+    size: tuple[int, int] = (768, 1024),
+    impact: int = 0,
+    overrides: dict[str, Any] | None = None,
+) -> tuple[np.ndarray, dict[str, Any]]:
+    """A photograph of ``pattern`` and its ground truth.
+
+    ``seed`` fixes every random choice; ``level`` is one of :data:`LEVELS`; ``size`` is
+    (rows, cols) [px]; ``impact`` the index of the impact to centre the view on; ``overrides``
+    replaces entries of the level's settings. Returns ``(image, truth)``: ``image`` uint8
+    (rows, cols, 3) RGB, ``truth`` a dict with ``center_xy`` [px, x right, y down],
+    ``n_radial`` (crack crossings of the circle of radius ``count_radius_px`` just outside the
+    crushed zone), ``n_radial_pattern`` (radial cracks of that impact in the pattern),
+    ``n_rings``, ``ring_radii_px``, ``crushed_zone_radius_px``, ``px_per_m``, ``level``.
+    """
+    import cv2
+    import shapely
+
+    if level not in LEVELS:
+        raise GlassfracError(f"level must be one of {list(LEVELS)}, got {level!r}")
+    if len(size) != 2 or min(size) < 64:
+        raise GlassfracError(f"size must be (rows, cols) of at least 64 px each, got {size!r}")
+    if not 0 <= impact < len(pattern.impacts):
+        raise GlassfracError(
+            f"impact must index one of the pattern's {len(pattern.impacts)} impacts, got {impact}"
+        )
+    cfg = dict(LEVELS[level])
+    cfg.update(overrides or {})
+    rng = np.random.default_rng(seed)
+    h, w = int(size[0]), int(size[1])
+    short = min(h, w)
+
+    # --- geometry: metres -> pixels, then the camera tilt --------------------------------
+    ipt = pattern.impacts[impact]
+    own = [c for c in pattern.cracks if c.impact == impact and c.kind != "concentric"]
+    if not own:
+        raise GlassfracError("the pattern has no radial cracks at that impact to photograph")
+    reach = np.array([np.linalg.norm(c.points - ipt, axis=1).max() for c in own])
+    extent = float(np.percentile(reach, 60))
+    scale = rng.uniform(0.45, 0.8) * short / max(extent, 1e-6)  # px per m
+    off = cfg["offset"]
+    c0 = np.array([w / 2 + rng.uniform(-off, off) * w, h / 2 + rng.uniform(-off, off) * h])
+    hm = _homography(rng, (h, w), float(cfg["perspective"]))
+
+    def to_px(points):
+        p = np.empty_like(points)
+        p[:, 0] = c0[0] + scale * (points[:, 0] - ipt[0])
+        p[:, 1] = c0[1] - scale * (points[:, 1] - ipt[1])
+        return _project(hm, p)
+
+    center = _project(hm, c0[None])[0]
+    r_crush = _uniform(rng, cfg["crushed"]) * short
+
+    # --- the scene behind the glass, and the light ---------------------------------------
+    bg = _background(rng, str(rng.choice(cfg["background"])), (h, w), cfg["scene_blur"])
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    light = _uniform(rng, cfg["light"])
+    if light > 0:
+        lx, ly = rng.uniform(0, w), rng.uniform(0, h)
+        blob = np.exp(-((xx - lx) ** 2 + (yy - ly) ** 2) / (2 * (rng.uniform(0.2, 0.6) * short) ** 2))
+        ang = rng.uniform(0, 2 * np.pi)
+        ramp = ((xx - w / 2) * np.cos(ang) + (yy - h / 2) * np.sin(ang)) / max(h, w)
+        bg = bg * (1 + light * ramp[..., None]) + light * 0.6 * blob[..., None]
+
+    # --- cracks: light and dark layers ----------------------------------------------------
+    bright = np.zeros((h, w), np.uint8)
+    dark = np.zeros((h, w), np.uint8)
+    single = rng.random() < 0.5
+    for crack in pattern.cracks:
+        pts = to_px(crack.points)
+        width = _uniform(rng, cfg["width"]) * rng.uniform(0.7, 1.3) * short / 768.0
+        if crack.kind == "concentric":
+            width *= 0.8
+        amp = rng.uniform(0.6, 1.0)
+        if width < 1.0:
+            amp *= width
+        thick = max(1, int(round(width)))
+        # Cracks mostly look light against dark scenes and dark against light ones.
+        def lit(p):
+            x, y = np.clip(np.round(p).astype(int), 0, [w - 1, h - 1])
+            return rng.random() > 0.15 + 0.7 * float(bg[y, x].mean())
+
+        if cfg["polarity"] == "single":
+            pieces = [(pts, single)]
+        elif cfg["polarity"] == "mixed":
+            pieces = [(pts, lit(pts[len(pts) // 2]))]
+        else:
+            pieces, start = [], 0
+            while start < len(pts) - 1:
+                stop = min(len(pts), start + int(rng.integers(3, 15)))
+                pieces.append((pts[start:stop + 1], lit(pts[(start + stop) // 2])))
+                start = stop
+        for seg, is_bright in pieces:
+            if len(seg) < 2:
+                continue
+            layer = bright if is_bright else dark
+            cv2.polylines(layer, [np.round(seg * 16).astype(np.int32)], False,
+                          int(255 * amp), thick, cv2.LINE_AA, shift=4)
+
+    # --- crushed zone: fine cracks and whitening ----------------------------------------
+    n_fine = int(60 + 400 * (r_crush / short) * 10)
+    for _ in range(n_fine):
+        rr = r_crush * math.sqrt(rng.random())
+        a = rng.uniform(0, 2 * np.pi)
+        p = center + rr * np.array([math.cos(a), math.sin(a)])
+        b = rng.uniform(0, 2 * np.pi)
+        ln = rng.uniform(0.1, 0.5) * r_crush
+        q = p + ln * np.array([math.cos(b), math.sin(b)])
+        layer = bright if rng.random() < 0.5 else dark
+        cv2.line(layer, tuple(np.round(p * 16).astype(int)), tuple(np.round(q * 16).astype(int)),
+                 int(rng.uniform(120, 255)), 1, cv2.LINE_AA, shift=4)
+    dist = np.hypot(xx - center[0], yy - center[1])
+    whiten = np.clip(1.2 - dist / max(r_crush, 1.0), 0, 1) * rng.uniform(0.2, 0.5)
+
+    # --- flakes and glints ----------------------------------------------------------------
+    crack_pts = np.concatenate([to_px(c.points) for c in own])
+    for _ in range(int(cfg["flakes"])):
+        base = crack_pts[rng.integers(len(crack_pts))] if rng.random() < 0.5 else (
+            center + rng.normal(0, 2.5 * r_crush, 2))
+        n = int(rng.integers(3, 6))
+        poly = base + rng.normal(0, rng.uniform(1, 4) * short / 768, (n, 2))
+        layer = bright if rng.random() < 0.5 else dark
+        cv2.fillConvexPoly(layer, np.round(poly * 16).astype(np.int32), int(rng.uniform(80, 220)),
+                           cv2.LINE_AA, shift=4)
+    glint = np.zeros((h, w), np.float32)
+    for _ in range(int(cfg["glints"])):
+        x, y = crack_pts[rng.integers(len(crack_pts))]
+        cv2.circle(glint, (int(x), int(y)), int(rng.integers(1, 4)), float(rng.uniform(0.5, 1)), -1)
+    if cfg["glints"]:
+        glint = cv2.GaussianBlur(glint, (0, 0), 1.5)
+
+    contrast = _uniform(rng, cfg["contrast"])
+    lum = bg.mean(axis=2, keepdims=True)
+    b_layer = bright.astype(np.float32)[..., None] / 255.0
+    d_layer = dark.astype(np.float32)[..., None] / 255.0
+    # Light cracks show best on dark scenes and dark cracks on light ones, as in real photos;
+    # the floor keeps both visible everywhere.
+    img = bg + contrast * b_layer * (0.4 + 0.6 * (1 - lum)) - contrast * d_layer * (0.4 + 0.6 * lum)
+    img = img * (1 - whiten[..., None]) + whiten[..., None] * rng.uniform(0.75, 0.95)
+    img = img + glint[..., None]
+
+    # --- what is drawn on the photo -------------------------------------------------------
+    light_marks = np.zeros((h, w), np.uint8)
+    dark_marks = np.zeros((h, w), np.uint8)
+    for _ in range(int(cfg["text"])):
+        word = _WORDS[rng.integers(len(_WORDS))]
+        fs = rng.uniform(0.5, 1.5) * short / 768
+        org = (int(rng.uniform(0, 0.7) * w), int(rng.uniform(0.05, 1.0) * h))
+        layer = light_marks if rng.random() < 0.5 else dark_marks
+        cv2.putText(layer, word, org, cv2.FONT_HERSHEY_SIMPLEX, fs, 255, max(1, int(2 * fs)),
+                    cv2.LINE_AA)
+    for _ in range(int(cfg["boxes"])):
+        x0, y0 = rng.uniform(0, w), rng.uniform(0, h)
+        x1, y1 = x0 + rng.uniform(0.1, 0.4) * w, y0 + rng.uniform(0.1, 0.4) * h
+        layer = light_marks if rng.random() < 0.5 else dark_marks
+        cv2.rectangle(layer, (int(x0), int(y0)), (int(x1), int(y1)), 255,
+                      max(1, int(rng.uniform(1, 3) * short / 768)), cv2.LINE_AA)
+    lm = light_marks.astype(np.float32)[..., None] / 255.0
+    dm = dark_marks.astype(np.float32)[..., None] / 255.0
+    img = img * (1 - lm) + lm
+    img = img * (1 - dm)
+    if cfg["watermark"]:
+        wm = np.zeros((h, w), np.uint8)
+        fs = 3.0 * short / 768
+        cv2.putText(wm, "WATERMARK", (int(0.05 * w), int(0.55 * h)), cv2.FONT_HERSHEY_DUPLEX, fs,
+                    255, max(2, int(4 * fs)), cv2.LINE_AA)
+        rot = cv2.getRotationMatrix2D((w / 2, h / 2), rng.uniform(-35, 35), 1.0)
+        wm = cv2.warpAffine(wm, rot, (w, h)).astype(np.float32) / 255.0
+        img = img * (1 - 0.25 * wm[..., None]) + 0.25 * wm[..., None]
+
+    # --- the camera -----------------------------------------------------------------------
+    vig = _uniform(rng, cfg["vignette"])
+    rn = np.hypot(xx - w / 2, yy - h / 2) / math.hypot(w / 2, h / 2)
+    img = img * (1 - vig * rn**2)[..., None]
+    sb = _uniform(rng, cfg["blur"]) * short / 768
+    if sb > 0.2:
+        img = cv2.GaussianBlur(img, (0, 0), sb)
+    img = img + rng.normal(0, _uniform(rng, cfg["noise"]), img.shape).astype(np.float32)
+    out = np.clip(img * 255 + 0.5, 0, 255).astype(np.uint8)
+    q = int(_uniform(rng, cfg["jpeg"]))
+    ok, enc = cv2.imencode(".jpg", cv2.cvtColor(out, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, q])
+    out = cv2.cvtColor(cv2.imdecode(enc, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+
+    # --- truth ----------------------------------------------------------------------------
+    r_count = 1.3 * r_crush + 0.02 * short
+    circle = shapely.Point(center).buffer(r_count, 256).exterior
+    lines = shapely.MultiLineString([to_px(c.points) for c in own])
+    hit = circle.intersection(lines)
+    n_cross = len(shapely.get_parts(hit)) if not hit.is_empty else 0
+    rings = _ring_truth(pattern, impact, to_px, center, r_crush, (h, w))
+    truth = {
+        "center_xy": [float(center[0]), float(center[1])],
+        "n_radial": int(n_cross),
+        "n_radial_pattern": sum(1 for c in own if c.kind == "radial"),
+        "count_radius_px": float(r_count),
+        "n_rings": len(rings),
+        "ring_radii_px": rings,
+        "crushed_zone_radius_px": float(r_crush),
+        "px_per_m": float(scale),
+        "level": level,
+        "seed": int(seed),
+        "size": [h, w],
+    }
+    return out, truth
+
+
+def _ring_truth(pattern, impact, to_px, center, r_crush, size) -> list[float]:
+    """Radii [px] of the rings that show: arcs grouped by radius, at least 35 % of a turn,
+    outside the crushed zone, and inside the photo for most of their turn."""
+    h, w = size
+    arcs = []
+    for c in pattern.cracks:
+        if c.impact != impact or c.kind != "concentric":
+            continue
+        p = to_px(c.points)
+        d = np.hypot(p[:, 0] - center[0], p[:, 1] - center[1])
+        ang = np.unwrap(np.arctan2(p[:, 1] - center[1], p[:, 0] - center[0]))
+        arcs.append((float(np.median(d)), abs(float(ang[-1] - ang[0]))))
+    if not arcs:
+        return []
+    arcs.sort()
+    groups: list[list[tuple[float, float]]] = [[arcs[0]]]
+    for a in arcs[1:]:
+        if a[0] > 1.15 * groups[-1][-1][0]:
+            groups.append([a])
+        else:
+            groups[-1].append(a)
+    reach = min(center[0], w - center[0], center[1], h - center[1]) * 1.3
+    out = []
+    for g in groups:
+        r = float(np.median([a[0] for a in g]))
+        cover = sum(a[1] for a in g) / (2 * np.pi)
+        if cover >= 0.35 and 1.3 * r_crush < r < reach:
+            out.append(r)
+    return out
+
+
+def handmade_star(
+    seed: int,
+    *,
+    n_radial: int = 10,
+    n_rings: int = 2,
+    size: float = 1.0,
+    step: float = 0.02,
+    curviness: float = 0.05,
+    branch_prob: float = 0.01,
+    ring_radius: float = 0.08,
+    ring_growth: float = 1.7,
+    ring_completeness: float = 0.8,
+) -> CrackPattern:
+    """A small NumPy star pattern on a ``size`` x ``size`` pane [m], impact at the centre.
+
+    Radials leave the impact at unevenly spaced angles and wander by ``curviness`` [rad] per
+    ``step`` [m]; each step branches with ``branch_prob`` (the crack ends, two start 30 deg
+    apart); ring arcs at ``ring_radius * ring_growth**i`` [m] join neighbouring radials with
+    probability ``ring_completeness``.
+    """
+    rng = np.random.default_rng(seed)
+    half = size / 2
+    cracks: list[Crack] = []
+    base = rng.uniform(0, 2 * np.pi)
+    angles = base + 2 * np.pi * (np.arange(n_radial) + rng.uniform(-0.3, 0.3, n_radial)) / max(1, n_radial)
+    todo = [(np.zeros(2), a, "radial", 0, branch_prob) for a in angles]
+    paths = []
+    while todo:
+        start, a, kind, depth, p = todo.pop()
+        pts = [start]
+        while True:
+            a += rng.normal(0, curviness)
+            q = pts[-1] + step * rng.uniform(0.7, 1.3) * np.array([np.cos(a), np.sin(a)])
+            if abs(q[0]) > half or abs(q[1]) > half:
+                pts.append(np.clip(q, -half, half))
+                break
+            pts.append(q)
+            if len(pts) > 3 and depth < 3 and rng.random() < p:
+                for s in (-1, 1):
+                    todo.append((q, a + s * math.radians(15), "branch", depth + 1, p * p))
+                break
+        cracks.append(Crack(kind, 0, depth, np.array(pts)))
+        paths.append(np.array(pts))
+    for i in range(n_rings):
+        r = ring_radius * ring_growth**i
+        hits = []
+        for pts in paths:
+            d = np.linalg.norm(pts, axis=1)
+            j = np.nonzero((d[:-1] < r) & (d[1:] >= r))[0]
+            if len(j):
+                hits.append(math.atan2(pts[j[0], 1], pts[j[0], 0]))
+        hits = np.sort(np.mod(hits, 2 * np.pi))
+        for k in range(len(hits)):
+            if rng.random() > ring_completeness:
+                continue
+            a0, a1 = hits[k], hits[(k + 1) % len(hits)] + (2 * np.pi if k + 1 == len(hits) else 0)
+            t = np.linspace(a0, a1, max(3, int((a1 - a0) * r / (0.7 * step)) + 2))
+            rr = r * (1 + rng.normal(0, 0.01, len(t)))
+            cracks.append(Crack("concentric", 0, 0, np.c_[rr * np.cos(t), rr * np.sin(t)]))
+    return CrackPattern(rectangle(size, size), np.zeros((1, 2)), cracks, seed=seed)

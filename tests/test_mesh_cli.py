@@ -1,0 +1,83 @@
+"""`glassfrac fracture` command by command: outputs, summary, and exit status 2 on bad input
+with nothing overwritten."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import trimesh
+from click.testing import CliRunner
+
+from glassfrac.cli import cli
+from glassfrac.mesh import windshield
+
+FLAGS = ["--radials", "8", "--rings", "3", "--step", "5cm", "--ring-step", "4cm",
+         "--ring-radius", "5cm", "--ring-growth", "1.6", "--ring-completeness", "1",
+         "--branch-prob", "0", "--force-falloff", "10cm"]
+PANE = ["--pane", "0.6m,0.5m,6mm", "--impact", "0.05,-0.02,3mm", "--velocity", "0,0,-8"]
+
+
+def run(args):
+    return CliRunner().invoke(cli, args, catch_exceptions=False)
+
+
+def test_fracture_pane_to_glb_with_preview(tmp_path):
+    out, png = tmp_path / "pane.glb", tmp_path / "pane.png"
+    r = run(["fracture", *PANE, *FLAGS, "-o", str(out), "--preview", str(png), "--json"])
+    assert r.exit_code == 0, r.output
+    summary = json.loads(r.stdout)
+    assert summary["fragments"] > 10 and summary["volume_error"] < 1e-4
+    scene = trimesh.load(out, force="scene")
+    assert len(scene.geometry) == summary["fragments"]
+    assert png.stat().st_size > 10_000
+
+
+def test_fracture_mesh_file_to_usda(tmp_path):
+    src = tmp_path / "shield.stl"
+    windshield(0.6, 0.4, 0.005, sag=0.06, cross_sag=0.02, resolution=(20, 10)).export(src)
+    out = tmp_path / "shield.usda"
+    r = run(["fracture", str(src), "--impact", "0,0,0", "--velocity", "0,0,-8 m/s", *FLAGS,
+             "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    assert "general" in r.stdout and "fragments" in r.stdout
+    from pxr import Usd
+
+    stage = Usd.Stage.Open(str(out))
+    assert len([p for p in stage.GetPrimAtPath("/Fragments").GetChildren()
+                if p.GetName().startswith("fragment_")]) > 5
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--impact", "0,0,0.3", "--velocity", "0,0,-8"], "off the mesh surface"),
+    (["--impact", "0,0,3mm", "--velocity", "8,0,0"], "tangent"),
+    (["--impact", "0,0,3mm", "--velocity", "0,0,-8", "-o", "x.fbx"], "expected a file ending"),
+    (["--impact", "0,0", "--velocity", "0,0,-8"], "expected 3 comma-separated"),
+])
+def test_bad_input_exits_2(args, message, tmp_path):
+    full = ["fracture", "--pane", "0.6m,0.5m,6mm", *FLAGS, *args]
+    if "-o" not in args:
+        full += ["-o", str(tmp_path / "out.glb")]
+    r = CliRunner().invoke(cli, full)
+    assert r.exit_code == 2, r.output
+    assert message in r.stderr
+    assert "Traceback" not in r.output
+    assert not (tmp_path / "out.glb").exists()
+
+
+def test_open_mesh_and_existing_output(tmp_path):
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    keep = sphere.triangles_center[:, 2] < 0.5
+    src = tmp_path / "open.stl"
+    trimesh.Trimesh(sphere.vertices, sphere.faces[keep]).export(src)
+    r = CliRunner().invoke(cli, ["fracture", str(src), "--impact", "0,0,-1", "--velocity",
+                                 "0,0,5", "-o", str(tmp_path / "o.glb")])
+    assert r.exit_code == 2 and "not watertight" in r.stderr
+    existing = tmp_path / "keep.usd"
+    existing.write_text("mine")
+    r = CliRunner().invoke(cli, ["fracture", *PANE, "-o", str(existing)])
+    assert r.exit_code == 2 and "--force" in r.stderr
+    assert existing.read_text() == "mine"
+    r = CliRunner().invoke(cli, ["fracture", "--impact", "0,0,0", "--velocity", "0,0,-1",
+                                 "-o", str(tmp_path / "a.glb")])
+    assert r.exit_code == 2 and "MESH" in r.stderr

@@ -1,0 +1,107 @@
+"""Measuring stars in photos: rendered photos with known truth, bad and empty inputs, and the
+real tempered-glass photographs of the reference data (skipped without them)."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+from glassfrac._errors import GlassfracError
+from glassfrac.photo import analyze, write_overlay
+from glassfrac.photo.synth import handmade_star, render_photo
+
+
+@pytest.fixture(scope="module")
+def easy():
+    pat = handmade_star(3, n_radial=9, n_rings=2)
+    return render_photo(pat, seed=11, level="easy", size=(480, 640))
+
+
+def test_easy_photo_exact_count_and_centre(easy):
+    img, truth = easy
+    m = analyze(img)
+    assert m.found, m.reason
+    assert m.n_radial == truth["n_radial"]
+    assert m.n_radial_interval[0] <= m.n_radial <= m.n_radial_interval[1]
+    assert np.hypot(*(np.subtract(m.center_xy, truth["center_xy"]))) < 6
+    d = m.to_dict()
+    for key in ("file", "found", "reason", "center_xy", "n_radial", "n_radial_interval",
+                "n_rings", "ring_radii_px", "crossings", "crushed_zone_radius_px", "warnings"):
+        assert key in d
+    radii = [r for r, _ in d["crossings"]]
+    assert radii == sorted(radii) and len(radii) > 3
+
+
+def test_given_centre_and_other_dtypes_agree(easy):
+    img, truth = easy
+    m = analyze(img, center=truth["center_xy"])
+    assert m.center_given and m.center_xy == tuple(truth["center_xy"])
+    assert abs(m.n_radial - truth["n_radial"]) <= 1
+    rgba16 = np.dstack([img, np.full(img.shape[:2], 255, np.uint8)]).astype(np.uint16) * 257
+    assert analyze(rgba16).n_radial == analyze(img).n_radial
+    with pytest.raises(GlassfracError, match="outside"):
+        analyze(img, center=(-5, 10))
+
+
+def test_large_photo_keeps_thin_cracks(easy):
+    import cv2
+
+    img, truth = easy
+    big = cv2.resize(img, (1920, 1440), interpolation=cv2.INTER_LINEAR)
+    m = analyze(big)
+    assert m.working_scale < 1
+    assert abs(m.n_radial - truth["n_radial"]) <= 1
+    assert np.hypot(*(np.subtract(m.center_xy, np.multiply(truth["center_xy"], 3)))) < 20
+
+
+@pytest.mark.parametrize("kind", ["uniform", "noise", "blurred scene"])
+def test_no_star_is_not_found(kind):
+    rng = np.random.default_rng(1)
+    if kind == "uniform":
+        img = np.full((300, 400), 128, np.uint8)
+    elif kind == "noise":
+        img = (128 + rng.normal(0, 3, (300, 400))).clip(0, 255).astype(np.uint8)
+    else:
+        import cv2
+        import skimage.data
+
+        img = cv2.GaussianBlur(skimage.data.coffee(), (0, 0), 6)
+    m = analyze(img)
+    assert not m.found
+    assert m.reason and m.n_radial is None
+
+
+def test_overlay_written(tmp_path, easy):
+    import cv2
+
+    img, _ = easy
+    m = analyze(img, keep_debug=True)
+    out = write_overlay(m, tmp_path / "o.png")
+    pic = cv2.imread(str(out))
+    assert pic is not None and pic.shape[:2] == img.shape[:2]
+    with pytest.raises(GlassfracError, match="keep_debug"):
+        write_overlay(analyze(img), tmp_path / "p.png")
+
+
+def test_real_tempered_photos(refdata):
+    photos = refdata / "photos"
+    if not (photos / "annotations.csv").is_file():
+        pytest.skip(f"no annotated photos in {photos}")
+    with open(photos / "annotations.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    close = 0
+    for row in rows:
+        m = analyze(photos / row["file"], pixel_scale=1000.0)
+        # A dicing fan of ~150 radials over a few hundred px breaks into fragments a few px
+        # across: with the broken crack lines closed, they must not merge into a few big ones.
+        assert m.fragments is not None and m.fragments["count"] > 500
+        assert 4 <= m.fragments["area_px2"]["median"] <= 100
+        assert m.dicing is not None
+        if m.center_xy is not None:
+            err = np.hypot(m.center_xy[0] - float(row["impact_x"]),
+                           m.center_xy[1] - float(row["impact_y"]))
+            close += err < 25
+    # The impact of a dicing fan is found on most of them (the annotation is hand-placed).
+    assert close >= len(rows) - 1

@@ -1,0 +1,56 @@
+"""The synthetic photo renderer: reproducible, truthful, harder with the level."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from glassfrac._errors import GlassfracError
+from glassfrac.photo import analyze
+from glassfrac.photo.synth import LEVELS, handmade_star, render_photo
+
+
+def test_reproducible_and_levels_differ():
+    pat = handmade_star(0, n_radial=7, n_rings=1)
+    a, ta = render_photo(pat, seed=5, level="hard", size=(240, 320))
+    b, tb = render_photo(pat, seed=5, level="hard", size=(240, 320))
+    np.testing.assert_array_equal(a, b)
+    assert ta == tb
+    c, _ = render_photo(pat, seed=6, level="hard", size=(240, 320))
+    assert not np.array_equal(a, c)
+    assert a.shape == (240, 320, 3) and a.dtype == np.uint8
+    assert list(LEVELS) == ["easy", "medium", "hard", "extreme"]
+    assert ta["n_radial_pattern"] == 7 and ta["n_radial"] >= 7
+
+
+def test_bad_arguments():
+    pat = handmade_star(0, n_radial=5, n_rings=0)
+    with pytest.raises(GlassfracError, match="level"):
+        render_photo(pat, seed=0, level="impossible")
+    with pytest.raises(GlassfracError, match="size"):
+        render_photo(pat, seed=0, size=(10, 10))
+
+
+def test_generated_pattern_photo_is_measured():
+    """The real JAX generator's pattern, rendered at medium difficulty, is counted within 1."""
+    import jax.random as jr
+
+    from glassfrac.params import PatternParams
+    from glassfrac.pattern import generate
+
+    pat = generate(PatternParams(n_radial=9, n_rings=1), key=jr.PRNGKey(3))
+    img, truth = render_photo(pat, seed=3, level="medium", size=(480, 640))
+    m = analyze(img)
+    assert m.found, m.reason
+    # Forks right at the crushed zone are a few px apart there and cannot be resolved: the
+    # count lies between the pattern's radials and the crossings at the truth radius.
+    assert truth["n_radial_pattern"] - 1 <= m.n_radial <= truth["n_radial"] + 1
+    assert np.hypot(*(np.subtract(m.center_xy, truth["center_xy"]))) < 10
+
+
+def test_every_scene_loads():
+    from glassfrac.photo.synth import _SCENES, _scene
+
+    for name in _SCENES:
+        img = _scene(name)
+        assert img.ndim == 3 and img.shape[2] == 3 and img.dtype == np.uint8
