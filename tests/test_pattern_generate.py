@@ -15,8 +15,7 @@ import glassfrac as gf
 from glassfrac.params import PatternParams, pattern_params
 from glassfrac.pattern import Capacity, CrackPattern, check_outline, generate, rectangle
 
-# One capacity for most tests, so the generator compiles once.
-CAP = Capacity(max_radials=16, max_steps=64, branch_slots=(32, 16, 8), max_rings=8, arc_points=16)
+from tests_support import CAP  # one capacity for all pattern tests: the generator compiles once
 BASE = PatternParams(n_radial=12, n_rings=5, step=0.025, ring_radius=0.04, ring_growth=1.5,
                      branch_prob=0.03)
 

@@ -10,23 +10,25 @@ import numpy as np
 import pytest
 
 from glassfrac.params import PatternParams
-from glassfrac.pattern import Capacity, generate, generate_raw, stats
+from glassfrac.pattern import generate, generate_raw, stats
 
 # Straight cracks and small branch angles: the regime where n(r) is exact (module notes).
 P = PatternParams(n_radial=10, step=0.02, curviness=0.0, jaggedness=0.0, branch_prob=0.08,
                   branch_angle=np.radians(10.0), n_rings=6, ring_radius=0.03, ring_growth=1.4,
                   ring_spread=0.05, ring_curviness=0.0, ring_jaggedness=0.0,
                   ring_completeness=0.6)
-CAP = Capacity(max_radials=16, max_steps=64, branch_slots=(32, 32, 32), max_rings=8,
-               max_arcs=64, arc_points=16)
+from tests_support import CAP  # noqa: E402  (shared with the generator tests)
 DEPTH = len(CAP.branch_slots)
 RADII = jnp.array([0.05, 0.15, 0.25, 0.35, 0.45])  # inside the 1 m pane's inscribed circle
 N = 1000
 
 
+KEYS = jr.split(jr.key(2024), N)
+
+
 @pytest.fixture(scope="module")
 def batch():
-    keys = jr.split(jr.key(2024), N)
+    keys = KEYS
     raws = jax.vmap(lambda k: generate_raw(P, k, capacity=CAP))(keys)
     assert not bool(jnp.any(raws.overflow))
     return raws
@@ -74,10 +76,9 @@ def test_crack_length_per_area_matches_expectation(batch):
     assert abs(mean - expected) <= 4 * se + 0.005 * expected
 
 
-def test_measurements_on_crack_patterns_agree_with_the_raw_arrays():
-    key = jr.key(11)
-    raw = generate_raw(P, key, capacity=CAP)
-    pattern = generate(P, key=key, capacity=CAP)
+def test_measurements_on_crack_patterns_agree_with_the_raw_arrays(batch):
+    raw = jax.tree.map(lambda x: x[0], batch)
+    pattern = generate(P, key=KEYS[0], capacity=CAP)
     mine = stats.measure_crossings(pattern, np.asarray(RADII))
     theirs = np.asarray(stats.raw_crossings(raw, RADII, jnp.zeros(2)))
     assert np.array_equal(mine, theirs)

@@ -6,7 +6,7 @@ import click
 
 from ._analyze import analyze_cmd
 from ._calibrate import calibrate_cmd
-from ._common import GlassfracGroup
+from ._common import GlassfracGroup, use_compilation_cache
 from ._demo import demo_cmd
 from ._fracture import fracture_cmd
 from ._generate import generate_cmd
@@ -21,12 +21,12 @@ __all__ = ["cli", "main"]
 @click.version_option(package_name="glassfrac")
 def cli():
     """glassfrac: break virtual glass the way real glass breaks."""
+    use_compilation_cache()
 
 
-for _command in (predict_cmd, infer_speed_cmd, materials_cmd, generate_cmd, demo_cmd, analyze_cmd, scene_cmd,
-                 calibrate_cmd):
+# In the order of the data flow.
+for _command in (materials_cmd, predict_cmd, infer_speed_cmd, generate_cmd, analyze_cmd,
+                 calibrate_cmd, fracture_cmd, scene_cmd, demo_cmd):
     cli.add_command(_command)
-
-cli.add_command(fracture_cmd)
 
 main = cli

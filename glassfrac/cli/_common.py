@@ -41,6 +41,34 @@ class GlassfracGroup(click.Group):
         return code
 
 
+def use_compilation_cache() -> None:
+    """Keep JAX's compiled functions on disk between runs of the CLI.
+
+    Every command is a new process, and compiling the pattern generator takes seconds; with
+    the cache a second `glassfrac generate` of a similar size starts at once. The folder is
+    ``$GLASSFRAC_JAX_CACHE`` (``off`` disables it), else ``$XDG_CACHE_HOME/glassfrac/jax``
+    (``~/.cache/glassfrac/jax``).
+    """
+    import os
+    from pathlib import Path
+
+    path = os.environ.get("GLASSFRAC_JAX_CACHE")
+    if path is None:
+        base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+        path = str(Path(base) / "glassfrac" / "jax")
+    if path.strip().lower() in ("", "0", "off", "none", "false"):
+        return
+    import jax
+
+    try:
+        Path(path).mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return  # a read-only home: run without the cache rather than fail
+    jax.config.update("jax_compilation_cache_dir", path)
+    # The small helpers compile in a fraction of a second each, but there are dozens of them.
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+
+
 def _one_line(text: str) -> str:
     return " ".join(text.split())
 

@@ -99,7 +99,8 @@ class Capacity(eqx.Module):
 
         Branch slots and arcs follow the expected number of cracks at each depth (the closed
         form of :mod:`glassfrac.pattern.stats`) with a margin of four standard deviations;
-        sizes are rounded up so that nearby parameters share a compiled function.
+        sizes are rounded up coarsely so that most parameters share a compiled function
+        (compiling costs seconds, a few more slots microseconds).
         """
         from .stats import expected_crossings
 
@@ -109,7 +110,7 @@ class Capacity(eqx.Module):
         if bool(p.terminate):
             reach = min(reach, float(p.terminate_distance))
         step = float(p.step)
-        steps = _round_up(int(math.ceil(reach / step * 1.25)) + 8, 16)
+        steps = _pow2(int(math.ceil(reach / step * 1.25)) + 8, 32)
         n = max(int(p.n_radial), 1)
         q = float(p.branch_prob)
         slots = []
@@ -119,21 +120,21 @@ class Capacity(eqx.Module):
             entering = 2.0 * alive * (1.0 - (1.0 - qd) ** steps)  # expected at depth d + 1
             if entering < 1e-3 and slots:
                 break
-            slots.append(min(_round_up(int(entering + 4.0 * math.sqrt(entering + 1.0) + 4), 16), 8192))
+            slots.append(min(_pow2(int(entering + 4.0 * math.sqrt(entering + 1.0) + 4), 16), 8192))
             alive = entering
         r_max = min(reach, float(p.ring_radius) * float(p.ring_growth) ** max(int(p.n_rings) - 1, 0))
         crossings = float(expected_crossings(r_max, n_radial=n, step=step, branch_prob=q,
                                              max_depth=len(slots)))
-        max_arcs = _round_up(int(crossings + 4 * math.sqrt(crossings + 1) + 8), 16)
+        max_arcs = _pow2(int(crossings + 4 * math.sqrt(crossings + 1) + 8), 32)
         # Arcs between neighbours are about 2 pi r / n long; room for a few steps more.
         arc_len = 2 * math.pi * r_max / n
-        arc_points = min(_round_up(int(math.ceil(arc_len / float(p.ring_step))) + 4, 4), 64)
-        radials = _round_up(n, 8)
+        arc_points = min(_pow2(int(math.ceil(arc_len / float(p.ring_step))) + 4, 8), 64)
+        radials = _pow2(n, 16)
         return cls(
             max_radials=radials,
             max_steps=steps,
             branch_slots=tuple(slots),
-            max_rings=_round_up(max(int(p.n_rings), 1), 4),
+            max_rings=_pow2(max(int(p.n_rings), 1), 8),
             max_arcs=min(max_arcs, radials + sum(slots)),
             arc_points=max(arc_points, 8),
         )
@@ -153,8 +154,8 @@ class Capacity(eqx.Module):
         )
 
 
-def _round_up(n: int, multiple: int) -> int:
-    return max(multiple, -(-int(n) // multiple) * multiple)
+def _pow2(n: int, minimum: int) -> int:
+    return max(minimum, 1 << max(int(n) - 1, 0).bit_length())
 
 
 class RawPattern(eqx.Module):

@@ -24,6 +24,7 @@ versions on the generator's fixed-capacity arrays, so they vmap over thousands o
 
 from __future__ import annotations
 
+import functools
 import math
 
 import jax
@@ -64,6 +65,7 @@ def _tail(m, q):
     return jnp.stack(out)
 
 
+@functools.partial(jax.jit, static_argnames=("max_depth",))
 def expected_crossings_by_depth(r, *, n_radial, step, branch_prob, max_depth: int = 3):
     """Mean number of cracks of each depth 0..max_depth crossing radius ``r`` [m].
 
