@@ -49,6 +49,8 @@ __all__ = ["Capacity", "RawPattern", "generate", "generate_raw", "check_outline"
 # exact clip, so that the network is closed when it is noded (float32 ends sit a few
 # 1e-8 m off the line they end on otherwise) [m].
 _OVERSHOOT = 1e-5
+# Modes of the ring arcs' curviness bridge (see _ring).
+_BRIDGE_MODES = 6
 
 
 class Capacity(eqx.Module):
@@ -134,7 +136,7 @@ class Capacity(eqx.Module):
             max_radials=radials,
             max_steps=steps,
             branch_slots=tuple(slots),
-            max_rings=_pow2(max(int(p.n_rings), 1), 8),
+            max_rings=-(-max(int(p.n_rings), 1) // 4) * 4,
             max_arcs=min(max_arcs, radials + sum(slots)),
             arc_points=max(arc_points, 8),
         )
@@ -237,6 +239,17 @@ def _circle_exit(p0, p1, centre, radius):
 # --- stage 1: radial and branch cracks -----------------------------------------------------
 
 
+def _normal_pair(key, shape, dtype):
+    """Two arrays of standard normals from one 32-bit draw each (Box-Muller on its two 16-bit
+    halves). Random bits are most of the generator's cost on a CPU; 16-bit uniforms are far
+    finer than any visible wiggle, and the tails reach 4.8 sigma."""
+    bits = jr.bits(key, shape, jnp.uint32)
+    u1 = ((bits >> 16).astype(dtype) + 0.5) / 65536.0
+    u2 = ((bits & 0xFFFF).astype(dtype) + 0.5) / 65536.0
+    r = jnp.sqrt(-2.0 * jnp.log(u1))
+    return r * jnp.cos(2 * jnp.pi * u2), r * jnp.sin(2 * jnp.pi * u2)
+
+
 def _first(mask):
     """Index of the first True in ``mask``, or its length when there is none."""
     return jnp.where(jnp.any(mask), jnp.argmax(mask), mask.shape[0])
@@ -251,9 +264,8 @@ def _grow_one(start, theta0, alive0, q, can_branch, key, p: PatternParams, outli
     or the terminating distance, or after which the crack branches. No sequential loop: this
     is what makes thousands of patterns per second possible on a CPU.
     """
-    k1, k2, k3 = jr.split(key, 3)
-    z_turn = jr.normal(k1, (steps,), start.dtype)
-    z_jag = jr.normal(k2, (steps,), start.dtype)
+    k1, k3 = jr.split(key)
+    z_turn, z_jag = _normal_pair(k1, (steps,), start.dtype)
     # The first step after which the crack would branch: geometric, the number of failed
     # Bernoulli(q) trials before the first success (one draw instead of one per step).
     u = jr.uniform(k3, (), start.dtype, minval=jnp.finfo(start.dtype).tiny)
@@ -378,19 +390,19 @@ def _crack_stage(p: PatternParams, key, outline, cap: Capacity) -> _Cracks:
 # --- stage 2: concentric rings -------------------------------------------------------------
 
 
-def _ring(radius, present, key, cracks: _Cracks, dist, p: PatternParams, max_arcs: int,
+def _ring(radius, present, key, cracks: _Cracks, dist, reach, p: PatternParams, max_arcs: int,
           arc_points: int):
     """The arcs of one ring: between neighbouring cracks where they cross ``radius``."""
     dtype = cracks.points.dtype
     centre = jnp.asarray(p.impact, dtype=dtype)
-    steps = cracks.points.shape[1] - 1
     max_arcs = min(max_arcs, cracks.points.shape[0])
-    seg_ok = jnp.arange(steps)[None, :] < (cracks.npts[:, None] - 1)
-    cross = seg_ok & (dist[:, :-1] < radius) & (dist[:, 1:] >= radius)
-    found = cracks.active & jnp.any(cross, axis=1)
-    first = jnp.argmax(cross, axis=1)
-    p0 = jnp.take_along_axis(cracks.points, first[:, None, None], axis=1)[:, 0]
-    p1 = jnp.take_along_axis(cracks.points, (first + 1)[:, None, None], axis=1)[:, 0]
+    # A crack first crosses the circle outwards at the first point whose distance reaches the
+    # radius: a binary search in the running maximum of its distances (``reach``).
+    first = jax.vmap(lambda row: jnp.searchsorted(row, radius, side="left"))(reach)
+    found = cracks.active & (first >= 1) & (first < cracks.npts) & (dist[:, 0] < radius)
+    i1 = jnp.clip(first, 1, dist.shape[1] - 1)
+    p0 = jnp.take_along_axis(cracks.points, (i1 - 1)[:, None, None], axis=1)[:, 0]
+    p1 = jnp.take_along_axis(cracks.points, i1[:, None, None], axis=1)[:, 0]
     t = jax.vmap(_circle_exit, in_axes=(0, 0, None, None))(p0, p1, centre, radius)
     pts = p0 + jnp.where(jnp.isfinite(t), t, 1.0)[:, None] * (p1 - p0)
     rel = pts - centre
@@ -417,14 +429,26 @@ def _ring(radius, present, key, cracks: _Cracks, dist, p: PatternParams, max_arc
     n_pts = jnp.clip(jnp.ceil(radius * span / p.ring_step).astype(jnp.int32) + 1, 2, arc_points)
     i = jnp.arange(arc_points)
     t = jnp.minimum(i[None, :], n_pts[:, None] - 1) / (n_pts[:, None] - 1)
-    # Curviness: the arc's heading wanders like a radial crack's; integrated, that is a random
-    # walk of the radius, turned into a bridge so that both ends stay on their cracks.
-    z = jr.normal(k_curv, (max_arcs, arc_points), dtype)
-    slope = jnp.cumsum(p.ring_curviness * z, axis=1)
-    dr = jnp.cumsum(p.ring_step * slope, axis=1)
-    last = jnp.take_along_axis(dr, (n_pts - 1)[:, None], axis=1)
-    dr = dr - dr[:, :1] - t * (last - dr[:, :1])
-    jag = p.ring_jaggedness * p.ring_step * jr.normal(k_jag, (max_arcs, arc_points), dtype)
+    # Curviness: the arc's heading wanders like a radial crack's (a random walk of std
+    # ring_curviness per step); integrated, the radius does an integrated random walk, pinned
+    # at both ends so that they stay on their cracks. Its Karhunen-Loeve modes sin(k pi t)
+    # fall off as 1/k^2, so a few modes draw it exactly enough, from a few numbers per arc.
+    n_steps = (n_pts - 1).astype(dtype)[:, None]
+    k = jnp.arange(1, _BRIDGE_MODES + 1, dtype=dtype)
+    za, zb = _normal_pair(k_curv, (max_arcs, (_BRIDGE_MODES + 1) // 2), dtype)
+    z = jnp.concatenate([za, zb], axis=1)[:, :_BRIDGE_MODES]
+    # slope ~ Brownian with variance (curviness^2) per step -> radius bridge amplitude
+    # step * curviness * n^(3/2) * sqrt(2) / (k pi)^2 for the mode k
+    amp = p.ring_step * p.ring_curviness * n_steps**1.5 * jnp.sqrt(2.0) / (k * jnp.pi) ** 2
+    # sin(k x) for k = 1..K by the Chebyshev recurrence: two transcendentals per point.
+    x = jnp.pi * t
+    s_prev, s_k, two_c = jnp.zeros_like(x), jnp.sin(x), 2 * jnp.cos(x)
+    dr = jnp.zeros_like(x)
+    for m in range(_BRIDGE_MODES):
+        dr = dr + (amp[:, m] * z[:, m])[:, None] * s_k
+        s_prev, s_k = s_k, two_c * s_k - s_prev
+    ja, jb = _normal_pair(k_jag, (max_arcs, (arc_points + 1) // 2), dtype)
+    jag = p.ring_jaggedness * p.ring_step * jnp.concatenate([ja, jb], axis=1)[:, :arc_points]
     interior = (i[None, :] > 0) & (i[None, :] < n_pts[:, None] - 1)
     rr = radius + dr + jnp.where(interior, jag, 0.0)
     theta = a0[:, None] + t * span[:, None]
@@ -446,9 +470,11 @@ def _ring_stage(p: PatternParams, key, cracks: _Cracks, cap: Capacity):
     keys = jr.split(k_rings, cap.max_rings)
     centre = jnp.asarray(p.impact, dtype=dtype)
     dist = jnp.linalg.norm(cracks.points - centre, axis=-1)  # once for every ring
+    valid_pt = jnp.arange(dist.shape[1]) < cracks.npts[:, None]
+    reach = jax.lax.cummax(jnp.where(valid_pt, dist, -1.0), axis=1)
     arcs, arc_npts, arc_valid, overflow = jax.vmap(
-        _ring, in_axes=(0, 0, 0, None, None, None, None, None)
-    )(radius, present, keys, cracks, dist, p, cap.max_arcs, cap.arc_points)
+        _ring, in_axes=(0, 0, 0, None, None, None, None, None, None)
+    )(radius, present, keys, cracks, dist, reach, p, cap.max_arcs, cap.arc_points)
     overflow = jnp.any(overflow) | jnp.asarray(p.n_rings > cap.max_rings)
     return radius, present, arcs, arc_npts, arc_valid, overflow
 
@@ -656,58 +682,69 @@ def _extend(points: np.ndarray, at_end: bool = True, at_start: bool = False) -> 
     return pts
 
 
-def _clip_pieces(points: np.ndarray, pane, keep: str):
-    """The parts of a polyline inside the pane: the piece from its start ('start'), or every
-    piece ('all')."""
-    import shapely
-
-    line = shapely.LineString(points)
-    inside = shapely.intersection(line, pane)
-    parts = [g for g in getattr(inside, "geoms", [inside]) if isinstance(g, shapely.LineString)
-             and not g.is_empty and g.length > 0]
-    if keep == "start":
-        start = shapely.Point(points[0])
-        parts = [g for g in parts if g.distance(start) < 1e-9]
-        # shapely may split at self-touching points: glue consecutive pieces back together.
-        merged = shapely.line_merge(shapely.MultiLineString(parts)) if len(parts) > 1 else None
-        if merged is not None:
-            parts = [g for g in getattr(merged, "geoms", [merged]) if g.distance(start) < 1e-9]
-        parts = parts[:1]
-    return [np.asarray(g.coords) for g in parts]
-
-
 def _raw_to_cracks(raw: RawPattern, impact: int, outline: np.ndarray, earlier) -> list[Crack]:
+    """The valid cracks and arcs of a RawPattern as Crack polylines, clipped exactly to the
+    pane (all clips in one vectorised shapely call)."""
     import shapely
 
     pane = shapely.Polygon(outline)
+    shapely.prepare(pane)
     points = np.asarray(raw.points, dtype=float)
     npts = np.asarray(raw.npts)
-    active = np.asarray(raw.active)
     depth = np.asarray(raw.depth)
     end = np.asarray(raw.end)
-    out: list[Crack] = []
-    for j in np.flatnonzero(active & (npts >= 2)):
-        pts = points[j, : npts[j]]
+    items = []  # (kind, depth, ring, points, keep) with keep None (inside), "start" or "all"
+    for j in np.flatnonzero(np.asarray(raw.active) & (npts >= 2)):
+        kind = "radial" if depth[j] == 0 else "branch"
         if end[j] == 1:  # ends on the outline: overshoot, then clip exactly on it
-            pieces = _clip_pieces(_extend(pts), pane, "start")
+            items.append((kind, int(depth[j]), -1, _extend(points[j, : npts[j]]), "start"))
         else:
-            pieces = [pts]
-        for piece in pieces:
-            if _has_length(piece):
-                out.append(Crack("radial" if depth[j] == 0 else "branch", impact, int(depth[j]), piece))
+            items.append((kind, int(depth[j]), -1, points[j, : npts[j]], None))
     arcs = np.asarray(raw.arcs, dtype=float)
     arc_npts = np.asarray(raw.arc_npts)
     arc_valid = np.asarray(raw.arc_valid) & np.asarray(raw.ring_present)[:, None]
-    for ring, a in zip(*np.nonzero(arc_valid)):
-        pts = arcs[ring, a, : arc_npts[ring, a]]
-        pts = _extend(pts, at_end=True, at_start=True)
-        pieces = _clip_pieces(pts, pane, "all")
-        if earlier is not None:
-            pieces = [q for piece in pieces for q in _cut_arc(piece, earlier)]
-        for piece in pieces:
-            if _has_length(piece):
-                out.append(Crack("concentric", impact, 0, piece, ring=int(ring)))
+    rings, slots = np.nonzero(arc_valid)
+    arc_pts = [_extend(arcs[r, a, : arc_npts[r, a]], at_end=True, at_start=True)
+               for r, a in zip(rings, slots)]
+    if arc_pts:
+        flat = np.concatenate(arc_pts)
+        inside = shapely.contains_xy(pane, flat[:, 0], flat[:, 1])
+        bounds = np.cumsum([0] + [len(a) for a in arc_pts])
+        for r, pts, lo, hi in zip(rings, arc_pts, bounds[:-1], bounds[1:]):
+            items.append(("concentric", 0, int(r), pts, None if inside[lo:hi].all() else "all"))
+
+    to_clip = [i for i, it in enumerate(items) if it[4] is not None]
+    pieces: dict[int, list[np.ndarray]] = {}
+    if to_clip:
+        coords = np.concatenate([items[i][3] for i in to_clip])
+        index = np.repeat(np.arange(len(to_clip)), [len(items[i][3]) for i in to_clip])
+        clipped = shapely.intersection(shapely.linestrings(coords, indices=index), pane)
+        for i, geom in zip(to_clip, clipped):
+            pieces[i] = _pieces(geom, items[i][3][0], items[i][4])
+    out: list[Crack] = []
+    for i, (kind, d, ring, pts, keep) in enumerate(items):
+        parts = pieces.get(i, [pts])
+        if earlier is not None and kind == "concentric":
+            parts = [q for part in parts for q in _cut_arc(part, earlier)]
+        out.extend(Crack(kind, impact, d, part, ring=ring) for part in parts if _has_length(part))
     return out
+
+
+def _pieces(geom, start, keep: str) -> list[np.ndarray]:
+    """The line pieces of a clipped polyline: all of them, or the one from its ``start``."""
+    import shapely
+
+    if isinstance(geom, shapely.LineString):
+        return [np.asarray(geom.coords)] if not geom.is_empty else []
+    parts = [g for g in shapely.get_parts(geom) if isinstance(g, shapely.LineString) and g.length > 0]
+    if keep == "start":
+        # shapely may split at a self-touching point: glue the pieces back before choosing.
+        merged = shapely.line_merge(shapely.MultiLineString(parts)) if len(parts) > 1 else None
+        if merged is not None:
+            parts = list(shapely.get_parts(merged))
+        first = shapely.Point(start)
+        parts = [g for g in parts if g.distance(first) < 1e-9][:1]
+    return [np.asarray(g.coords) for g in parts]
 
 
 def _has_length(points: np.ndarray) -> bool:

@@ -219,7 +219,7 @@ def shatter(scene: Scene, *, seed: int = 0, calibration: Any = None,
                 name=name, owner=br.name, static=False,
                 shape=("mesh", verts, np.asarray(f.mesh.faces)),
                 position=obj.position + obj.rotation.apply(f.centroid), rotation=obj.rotation,
-                mass=float(f.mass), inertia=None, friction=obj.friction,
+                mass=float(f.mass), inertia=np.asarray(f.inertia, float), friction=obj.friction,
                 restitution=obj.restitution, collides=False, fragment=True))
             held.add(name)
 

@@ -14,8 +14,8 @@ dynamic bodies sleep (held at rest, no gravity) until an awake body touches them
 Restitution ``e`` maps onto MuJoCo's contact damping ratio through the damped-oscillator
 relation ``zeta = -ln e / sqrt(pi^2 + ln^2 e)`` (``e = 0`` is critically damped), with the
 contact time constant at four physics steps (MuJoCo's stable minimum is two; gram-weight shards
-bouncing on their edges gained energy at two). A body's inertia comes from its collision shape
-scaled to its mass (a fragment's exact mass, its hull's inertia), so shape and inertia agree. Friction is
+bouncing on their edges gained energy at two). A fragment's mass and inertia are the exact ones
+of its mesh (from the fracture); other bodies take theirs from their mesh, or from their shape. Friction is
 a Coulomb coefficient per body; MuJoCo uses the larger of the two in contact.
 """
 
@@ -58,8 +58,9 @@ class Body:
 
     ``shape`` is ``("sphere", r)``, ``("box", half_extents)`` or ``("mesh", vertices, faces)``
     in the body frame; ``position`` [m] and ``rotation`` place that frame in the world.
-    ``inertia`` (3, 3) [kg m^2] is about the body origin in the body frame, or None to let
-    MuJoCo compute it from the shape with the body's mass.
+    ``inertia`` (3, 3) [kg m^2] is about the centre of mass ``com`` (body frame, default the
+    body origin), in the body frame's axes, or None to let MuJoCo compute it from the shape
+    with the body's mass.
     """
 
     name: str
@@ -70,6 +71,7 @@ class Body:
     rotation: Rotation
     mass: float = 1.0
     inertia: np.ndarray | None = None
+    com: np.ndarray | None = None
     friction: float = 0.5
     restitution: float = 0.25
     collides: bool = True
@@ -106,22 +108,16 @@ def body_for_object(obj: SceneObject, *, collides: bool = True) -> Body:
         shape = ("box", np.asarray(obj.size, float) / 2.0)
     else:
         shape = ("mesh", np.asarray(obj.mesh.vertices, float), np.asarray(obj.mesh.faces))
-    inertia = None
+    inertia = com = None
     if obj.mass is not None and obj.primitive is None and obj.mesh.is_volume:
-        # trimesh's inertia is about the centre of mass; shift it to the mesh origin (the body
-        # frame) so MuJoCo sees the same rigid body.
-        c = np.asarray(obj.mesh.center_mass)
+        # trimesh's inertia is about the centre of mass, in the mesh (body) axes.
+        com = np.asarray(obj.mesh.center_mass)
         scale = obj.mass / float(obj.mesh.mass) if float(obj.mesh.mass) > 0 else 1.0
-        i_com = np.asarray(obj.mesh.moment_inertia) * scale
-        inertia = _inertia_with_com(i_com, c, obj.mass)
+        inertia = np.asarray(obj.mesh.moment_inertia) * scale
     return Body(name=obj.name, owner=obj.name, static=obj.role == "static", shape=shape,
                 position=np.asarray(obj.position, float), rotation=obj.rotation,
-                mass=float(obj.mass or 1.0), inertia=inertia, friction=obj.friction,
+                mass=float(obj.mass or 1.0), inertia=inertia, com=com, friction=obj.friction,
                 restitution=obj.restitution, collides=collides)
-
-
-def _inertia_with_com(i_com, com, mass):
-    return i_com + mass * (np.dot(com, com) * np.eye(3) - np.outer(com, com))
 
 
 def keyed_state(obj: SceneObject, t: float, scene: Scene):
@@ -187,6 +183,10 @@ class Engine:
                 target.mass = b.mass
                 if b.inertia is not None and np.all(np.linalg.eigvalsh(b.inertia) > 0):
                     target.explicitinertial = True
+                    # ipos must be set: left unset, MuJoCo puts the centre of mass at the
+                    # body's position (in its parent frame), not at the body origin.
+                    target.ipos = np.zeros(3) if b.com is None else np.asarray(b.com, float)
+                    target.iquat = [1.0, 0.0, 0.0, 0.0]
                     i = b.inertia
                     target.fullinertia = [i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]]
             gname = b.name + "/geom"
