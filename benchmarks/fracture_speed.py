@@ -9,6 +9,12 @@ Intel i7-860, 16 GB) beside them:
   more; < 3 s; thesis "up to 20 minutes");
 * curved windshield of ~20k triangles into ~1500 fragments (< 10 s).
 
+Every case uses complete rings (``ring_completeness=1``) spaced geometrically from a first
+radius out to the pane's edge. For 100 x 50 the first ring is at 5 cm with a finer crack step
+(1 cm radials, 8 mm rings): starting at 1 cm instead packs the first rings and the 100 radials
+into cells far below the minimum fragment size (1.5 mm x 1.5 mm for 6 mm glass), which are
+merged away, leaving ~5150 fragments instead of the issue's 6000 or more.
+
 Run: ``.venv/bin/python benchmarks/fracture_speed.py [--runs 3]``; writes
 ``benchmarks/results/fracture_speed.json`` and ``.md``.
 """
@@ -44,7 +50,7 @@ CASES = [
     ("pane 50x25", lambda: pane_mesh(1.0, 1.0, 0.006), Impact((0, 0, 0.003), (0, 0, -10)),
      dict(n_radial=50, n_rings=25, **_rings(25, 0.02)), 1.0, "~1500 objects in up to 1 min"),
     ("pane 100x50", lambda: pane_mesh(1.0, 1.0, 0.006), Impact((0, 0, 0.003), (0, 0, -10)),
-     dict(n_radial=100, n_rings=50, step=0.01, ring_step=0.008, **_rings(50, 0.01)), 3.0,
+     dict(n_radial=100, n_rings=50, step=0.01, ring_step=0.008, **_rings(50, 0.05)), 3.0,
      ">6000 objects in up to 20 min"),
     ("windshield 20k tris, 50x25", windshield, Impact((0, 0, 0.0), (0, 0, -10)),
      dict(n_radial=50, n_rings=25, **_rings(25, 0.02, reach=0.6)), 10.0, "(no curved figure)"),

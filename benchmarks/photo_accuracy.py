@@ -25,14 +25,16 @@ from glassfrac.params import PatternParams
 from glassfrac.pattern import generate
 from glassfrac.pattern._generate import Capacity
 from glassfrac.photo import analyze
-from glassfrac.photo.synth import LEVELS, render_photo
+from glassfrac.photo.synth import LEVELS, render_photo, truth_crossings
 
 SEED0 = 7_340_000
 # The truth radial count is render_photo's ``n_radial``: the crossings of the radial and
 # branch cracks with the circle of radius 1.3 x crushed zone + 2 % of the short side, in the
 # photo's pixels (after the perspective), i.e. the number of cracks leaving the crushed zone,
 # which is what analyze reports. Forks inside that circle count twice, later ones once.
-# Seeds 900000-900039 were used while reworking the counting (rework 2); earlier
+# Since rework 3 the truth is taken at the analysis's own count_radius_px (same definition,
+# same radius). Seeds 920000-920029 were used in rework 3 (dev set), 900000-900039 while
+# reworking the counting (rework 2); earlier
 # development used 0-99, 1000-1099 and 5000-5099.
 
 
@@ -57,7 +59,13 @@ def main():
         for lv in LEVELS:
             img, truth = render_photo(pat, seed=seed, level=lv, size=(rows_, cols_))
             m = analyze(img)
-            rec = {"seed": seed, "truth": truth["n_radial"], "rings_truth": truth["n_rings"],
+            # Like with like: the truth is the crossings at the radius the analysis counted at
+            # (the count of cracks grows outwards as they branch); the renderer's fixed-radius
+            # figure is kept as truth_fixed_radius.
+            t_n = (truth_crossings(truth, m.count_radius_px) if m.count_radius_px is not None
+                   else truth["n_radial"])
+            rec = {"seed": seed, "truth": t_n, "truth_fixed_radius": truth["n_radial"],
+                   "rings_truth": truth["n_rings"],
                    "found": m.found, "n": m.n_radial, "rings": m.n_rings, "seconds": m.seconds}
             if m.center_xy is not None:
                 rec["center_err"] = float(np.hypot(*np.subtract(m.center_xy, truth["center_xy"])))

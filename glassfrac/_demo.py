@@ -235,6 +235,47 @@ def fracture_section(outdir: Path) -> str:
 SECTIONS.append(fracture_section)
 
 
+def calibration_section(outdir: Path) -> str:
+    """The counts-only fixture calibrated (MAP + a short emcee chain), with its corner plot."""
+    import warnings
+
+    import jax
+
+    jax.config.update("jax_enable_x64", True)  # the fit needs float64 log-likelihoods
+
+    from .calibrate import ChainTooShortWarning, calibrate, write_report
+
+    path = Path(__file__).resolve().parents[1] / "fixtures" / "calibration" / "counts.csv"
+    if not path.is_file():
+        return "## Calibration\n\nThe counts fixture (fixtures/calibration/counts.csv) is not here."
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ChainTooShortWarning)  # a demo-sized chain
+        run = calibrate(path, seed=0, walkers=16, steps=150, cache_dir=None, progress=False)
+    out = outdir / "calibration"
+    run.calibration.save(out / "calibration.json", overwrite=True)
+    write_report(run.calibration, out)
+    p = run.calibration.parameters
+    click.echo(f"calibration: k {p['k']['map']:.3g}, beta {p['beta']['map']:.3g}", err=True)
+    ci = lambda n: f"[{p[n]['ci95'][0]:.3g}, {p[n]['ci95'][1]:.3g}]"  # noqa: E731
+    return "\n".join([
+        "## Calibration",
+        "",
+        f"The counts-only fixture (`fixtures/calibration/counts.csv`, {len(run.observations)} hand "
+        f"counts drawn from n = 1.7 V*^0.5) fitted: MAP (optimistix BFGS) k = {p['k']['map']:.3g} "
+        f"(95% {ci('k')}), beta = {p['beta']['map']:.3g} (95% {ci('beta')}), dispersion "
+        f"{p['dispersion']['map']:.3g}; posterior from a short emcee chain (16 walkers x 150 "
+        "steps; use `glassfrac calibrate` with the defaults for real work).",
+        "",
+        "![corner plot](calibration/corner.png) ![counts against V*](calibration/counts_vs_vstar.png)",
+        "",
+        "Files: `calibration/calibration.json` (use it with `--calibration`), "
+        "`calibration/index.md` (the full report).",
+    ])
+
+
+SECTIONS.append(calibration_section)
+
+
 def run_demo(outdir: str | Path) -> Path:
     """Run every demo section into ``outdir`` (created if needed) and return the report path."""
     outdir = Path(outdir)

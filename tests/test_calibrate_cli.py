@@ -69,3 +69,27 @@ def test_predict_and_infer_speed_with_calibration(calibrated):
     r = CliRunner().invoke(cli, ["infer-speed", "--radials", "20", "--thickness", "4 mm",
                                  "--calibration", "nope.json"])
     assert r.exit_code == 2 and "not found" in r.stderr
+
+
+def test_generate_with_calibration_draws_per_seed(calibrated, tmp_path):
+    """Each seed draws its law (and so its radial count) from the posterior; a seed repeats."""
+    _, _, cal, _ = calibrated
+
+    def run(seed, name):
+        out = tmp_path / name
+        # No branches or rings: the radial count is what the calibration sets here, and the
+        # pattern stays small.
+        r = CliRunner().invoke(cli, ["generate", "--calibration", str(cal), "--seed", str(seed),
+                                     "--speed", "10 m/s", "--branch-prob", "0", "--rings", "0",
+                                     "-o", str(out)])
+        assert r.exit_code == 0, r.output
+        return out
+
+    # Seeds 7 and 8 draw 17 and 26 radials here: one generator capacity, one compilation.
+    a, a2, b = run(7, "a.json"), run(7, "a2.json"), run(8, "b.json")
+    assert a.read_bytes() == a2.read_bytes()
+    radials = [sum(c["kind"] == "radial" for c in json.loads(p.read_text())["cracks"]) for p in (a, b)]
+    assert radials[0] != radials[1], radials
+    r = CliRunner().invoke(cli, ["generate", "--calibration", str(tmp_path / "none.json"),
+                                 "-o", str(tmp_path / "c.json")])
+    assert r.exit_code == 2 and "not found" in r.stderr and not (tmp_path / "c.json").exists()

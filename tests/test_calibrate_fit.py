@@ -36,15 +36,18 @@ def counts_run(tmp_path_factory):
     """A counts-only synthetic set (two materials, speeds 0.2-40 m/s, 1-10 mm) fitted once.
 
     Coverage was checked over keys 0-9 of this design: (log k_MAP - log k_true) / sd had mean
-    0.39 and sd 1.04 (calibrated); key 0 is a 2.6-sd draw, so the test uses key 3.
+    0.39 and sd 1.04 (calibrated); key 0 is a 2.6-sd draw, so the test uses key 3. Every test
+    here and in test_calibrate_cli.py pads to the same 608 observations and uses 32 walkers,
+    so the MAP solver and the sampler's log-probability compile once per session.
     """
     d = tmp_path_factory.mktemp("counts")
     rows = simulate_counts(N_OBS, key=jr.key(3), speeds=(0.2, 40.0), thicknesses=(1e-3, 10e-3))
     path = write_manifest(rows, d / "manifest.csv")
     with warnings.catch_warnings():
-        # 1200 steps is about 35 autocorrelation times: enough here, short of emcee's 50.
+        # 600 steps is about 20 autocorrelation times: enough for 95% intervals of three
+        # parameters from 32 walkers (ESS ~ 500), short of emcee's 50.
         warnings.simplefilter("ignore", ChainTooShortWarning)
-        run = calibrate(path, seed=7, walkers=32, steps=1200, progress=False)
+        run = calibrate(path, seed=7, walkers=32, steps=600, progress=False)
     return run, path
 
 
@@ -65,17 +68,31 @@ def test_counts_only_recovery(counts_run):
     assert mc["autocorr_time"]["k"] > 1 and mc["ess"]["k"] > 100
 
 
-def test_map_converged_and_gradient_matches_finite_differences(counts_run):
+def test_map_converged(counts_run):
     run, _ = counts_run
     assert run.map.converged
-    u = jnp.asarray(run.map.u) + 0.05
-    g = jax.jit(jax.grad(log_posterior))(u, run.data)
-    lp = jax.jit(log_posterior)
-    eps = 1e-5
-    for i in range(len(PARAMETER_NAMES)):
-        e = jnp.zeros_like(u).at[i].set(eps)
-        fd = (lp(u + e, run.data) - lp(u - e, run.data)) / (2 * eps)
-        assert float(g[i]) == pytest.approx(float(fd), rel=1e-4, abs=1e-6)
+    # The MAP maximises the natural-scale posterior: no small step along any axis improves it.
+    from glassfrac.calibrate import PARAMETERS
+    from glassfrac.calibrate._model import pointwise_jit
+
+    def objective(u):  # log posterior of the natural parameters, prior written out in NumPy
+        lik = sum(float(v.sum()) for v in pointwise_jit(jnp.asarray(u), run.data).values())
+        prior = 0.0
+        for i, p in enumerate(PARAMETERS):
+            z = (u[i] - p.loc) / p.scale
+            jac = u[i] if p.transform == "log" else -u[i] - 2 * np.log1p(np.exp(-u[i]))
+            prior += -0.5 * z**2 - np.log(p.scale * np.sqrt(2 * np.pi)) - jac
+        return lik + prior
+
+    best = objective(run.map.u)
+    assert best == pytest.approx(run.map.log_posterior, rel=1e-9)
+    assert run.calibration.record["diagnostics"]["map"]["log_posterior"] == run.map.log_posterior
+    for i in range(len(PARAMETERS)):
+        for h in (-1e-3, 1e-3):
+            u = run.map.u.copy()
+            u[i] += h
+            assert objective(u) <= best + 1e-9, PARAMETERS[i].name
+    assert np.all(np.linalg.eigvalsh(run.map.covariance) > 0)
 
 
 def test_file_round_trip_and_generation_api(counts_run, tmp_path):
@@ -136,17 +153,45 @@ def test_bad_calibration_files(tmp_path):
         load_calibration(tmp_path / "z.json")
 
 
-def test_reproducible_from_seed_and_short_chain_warns(tmp_path):
-    rows = simulate_counts(N_OBS, key=jr.key(0), speeds=(0.2, 40.0), thicknesses=(1e-3, 10e-3))
-    path = write_manifest(rows, tmp_path / "m.csv")
+def test_reproducible_from_seed_and_short_chain_warns(counts_run):
+    from glassfrac.calibrate import calibrate_observations
+
+    obs = counts_run[0].observations
     with pytest.warns(ChainTooShortWarning, match="shorter than 50 autocorrelation"):
-        a = calibrate(path, seed=3, walkers=16, steps=60, progress=False)
+        a = calibrate_observations(obs, seed=3, walkers=32, steps=40)
     with pytest.warns(ChainTooShortWarning):
-        b = calibrate(path, seed=3, walkers=16, steps=60, progress=False)
+        b = calibrate_observations(obs, seed=3, walkers=32, steps=40)
     assert np.array_equal(a.posterior.u_samples, b.posterior.u_samples)
     assert a.calibration.record["diagnostics"]["mcmc"]["warnings"]
     with pytest.raises(GlassfracError, match="walkers must be even"):
-        calibrate(path, seed=3, walkers=17, steps=60, progress=False)
+        calibrate_observations(obs, seed=3, walkers=17, steps=40)
+
+
+def test_radial_likelihood_against_scipy_quadrature(counts_run):
+    """The radial term (negative binomial, speed integrated out by Gauss-Hermite) against
+    scipy's negative binomial integrated over the lognormal speed by adaptive quadrature."""
+    from scipy import integrate, stats
+
+    from glassfrac.calibrate._model import pointwise_jit
+
+    run, _ = counts_run
+    u = jnp.asarray(run.map.u)
+    got = np.asarray(pointwise_jit(u, run.data)["radial"])
+    th = run.map.values
+    r = th["dispersion"]
+    for i in (0, 1, 2, 300):
+        n = float(run.data.n_radial[i])
+        vs = float(run.data.v_star[i])
+        sig = float(run.data.log_speed_sigma[i])
+        assert sig > 0
+
+        def integrand(z):
+            m = th["k"] * (vs * np.exp(sig * z)) ** th["beta"]
+            return stats.nbinom.pmf(n, r, r / (r + m)) * stats.norm.pdf(z)
+
+        want = np.log(integrate.quad(integrand, -10, 10, epsabs=0, epsrel=1e-10)[0])
+        assert got[i] == pytest.approx(want, abs=1e-6)
+    assert np.all(got[len(run.observations):] == 0)  # padded rows add nothing
 
 
 def test_branching_growth_matches_monte_carlo():
@@ -196,9 +241,20 @@ def test_crossing_profiles_and_rings_inform_their_parameters():
                                thickness=4e-3, speed=10.0, speed_sigma=0.0, step=step, ring_r0=r0,
                                reach=0.5, n_radial=n0, crossings=prof, ring_radii=rings))
     with pytest.warns(Warning):  # short chain
-        run = calibrate_observations(obs, seed=0, walkers=32, steps=300, pad_to=N_OBS)
+        run = calibrate_observations(obs, seed=0, walkers=32, steps=300)
     par = run.calibration.parameters
     for name, truth in (("branch_prob", p_true), ("ring_growth", g_true), ("ring_scale", scale_true)):
         assert par[name]["informed"]
         assert par[name]["ci95"][0] < truth < par[name]["ci95"][1], (name, par[name])
     assert build_data(obs).informs()["ring_scatter"]
+
+    # Gradient of the full log posterior (all four likelihood terms present) against central
+    # finite differences, away from the MAP so it is not ~0.
+    u = jnp.asarray(run.map.u) + 0.05
+    vg = jax.jit(jax.value_and_grad(log_posterior))
+    _, g = vg(u, run.data)
+    eps = 1e-5
+    for i in range(len(PARAMETER_NAMES)):
+        e = jnp.zeros_like(u).at[i].set(eps)
+        fd = (vg(u + e, run.data)[0] - vg(u - e, run.data)[0]) / (2 * eps)
+        assert float(g[i]) == pytest.approx(float(fd), rel=1e-4, abs=1e-6), PARAMETER_NAMES[i]

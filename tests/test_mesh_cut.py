@@ -26,7 +26,8 @@ def _check_mass_properties(f):
     props = trimesh.triangles.mass_properties(f.mesh.triangles, density=float(soda_lime().density))
     assert f.volume == pytest.approx(props.volume, rel=1e-9)
     assert f.centroid == pytest.approx(props.center_mass, abs=1e-12)
-    assert f.inertia == pytest.approx(props.inertia, rel=1e-7, abs=1e-9 * np.abs(props.inertia).max())
+    scale = np.abs(props.inertia).max()
+    assert f.inertia == pytest.approx(props.inertia, rel=1e-7, abs=1e-9 * scale)
     assert np.array_equal(f.inertia, f.inertia.T)
     moments = np.linalg.eigvalsh(f.inertia)
     assert np.all(moments > 0)
@@ -264,3 +265,21 @@ def test_fragment_inertia_of_a_thin_prism_is_the_closed_form():
             [0.0, 0.0, (p**2 + q**2) / 18],
         ])
         assert f.inertia == pytest.approx(expected, rel=1e-10, abs=1e-15)
+
+
+def test_many_small_cells_merge_at_once_into_whole_cells():
+    """A 12 x 12 grid of 1 cm squares with a minimum just over one square: every square is
+    merged (into pairs or more), nothing is lost, and each merged cell is one polygon."""
+    import shapely
+
+    from glassfrac.mesh._cut import merge_small_cells
+
+    x = np.linspace(0.0, 0.12, 13)
+    cells = [shapely.box(x[i], x[j], x[i + 1], x[j + 1]) for i in range(12) for j in range(12)]
+    merged, merges, slivers = merge_small_cells(cells, 1.01e-4)
+    assert slivers == 0 and merges == len(cells) - len(merged)
+    assert all(c.geom_type == "Polygon" and c.area >= 1.01e-4 for c in merged)
+    assert sum(c.area for c in merged) == pytest.approx(0.12**2, rel=1e-12)
+    assert shapely.union_all(merged).area == pytest.approx(0.12**2, rel=1e-12)
+    # no two merged cells overlap: the areas add up to the union's
+    assert merge_small_cells(merged, 1.01e-4)[1:] == (0, 0)

@@ -32,6 +32,8 @@ def test_easy_photo_exact_count_and_centre(easy):
         assert key in d
     radii = [r for r, _ in d["crossings"]]
     assert radii == sorted(radii) and len(radii) > 3
+    # The count belongs to a radius just outside the crushed zone, inside the crossing profile.
+    assert d["crushed_zone_radius_px"] < d["count_radius_px"] < radii[-1]
 
 
 def test_given_centre_and_other_dtypes_agree(easy):

@@ -7,7 +7,7 @@ import pytest
 
 from glassfrac._errors import GlassfracError
 from glassfrac.photo import analyze
-from glassfrac.photo.synth import LEVELS, handmade_star, render_photo
+from glassfrac.photo.synth import LEVELS, handmade_star, render_photo, truth_crossings
 
 
 def test_reproducible_and_levels_differ():
@@ -21,6 +21,16 @@ def test_reproducible_and_levels_differ():
     assert a.shape == (240, 320, 3) and a.dtype == np.uint8
     assert list(LEVELS) == ["easy", "medium", "hard", "extreme"]
     assert ta["n_radial_pattern"] == 7 and ta["n_radial"] >= 7
+
+
+def test_truth_crossings_at_any_radius():
+    pat = handmade_star(3, n_radial=6, n_rings=0, branch_prob=0.0)
+    _, t = render_photo(pat, seed=2, level="easy", size=(240, 320))
+    assert truth_crossings(t, t["count_radius_px"]) == t["n_radial"]
+    # Without branches, every circle around the impact that stays inside the cracks' reach
+    # crosses each radial once; a tiny circle around a far-away point crosses none.
+    assert truth_crossings(t, 2 * t["count_radius_px"]) == 6
+    assert truth_crossings(t, 1.0, center=(1e4, 1e4)) == 0
 
 
 def test_bad_arguments():

@@ -34,4 +34,5 @@ from ._pipeline import observation as observation
 from ._pipeline import observations_from_rows as observations_from_rows
 from ._report import write_report as write_report
 from ._synthetic import simulate_counts as simulate_counts
+from ._synthetic import simulate_photos as simulate_photos
 from ._synthetic import write_manifest as write_manifest

@@ -28,6 +28,7 @@ from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import jax.random as jr
@@ -225,9 +226,10 @@ class Calibration:
         vs = float(v_star(material, thickness, speed))
         means = np.asarray(law.k * vs**law.beta)
         alpha = (1 - level) / 2
-        top = int(np.ceil(means.max() * 4 + 50))
-        grid = jnp.arange(top + 1, dtype=float)
-        cdf = np.asarray(jax.vmap(lambda m, r: count_cdf(grid, m, r))(jnp.asarray(means), law.dispersion)).mean(axis=0)
+        # The grid is rounded up to a multiple of 256 so nearby predictions share one program.
+        top = -(-int(np.ceil(means.max() * 4 + 50)) // 256) * 256
+        grid = jnp.arange(top, dtype=float)
+        cdf = np.asarray(_mixture_cdf(grid, jnp.asarray(means), law.dispersion))
         lo = int(np.searchsorted(cdf, alpha))
         hi = int(np.searchsorted(cdf, 1 - alpha))
         return {
@@ -250,13 +252,12 @@ class Calibration:
         """
         law = self.law_samples()
         n = max(int(n_radial), 0)
-        central = np.asarray(speed_for_count(material, thickness, max(n, 0.5), law))
+        central = np.asarray(_central_speeds(material, float(thickness), float(max(n, 0.5)),
+                                             law.k, law.beta))
         lo_v, hi_v = float(central.min()) / 50.0, float(central.max()) * 50.0
-        speeds = jnp.geomspace(lo_v, hi_v, grid_points)
-        vs = v_star(material, thickness, speeds)  # (G,)
-        means = law.k[:, None] * vs[None, :] ** law.beta[:, None]  # (S, G)
-        logp = count_log_pmf(float(n), means, law.dispersion[:, None])
-        like = np.asarray(jax.scipy.special.logsumexp(logp, axis=0))  # log-uniform prior in V
+        speeds = np.geomspace(lo_v, hi_v, grid_points)
+        like = np.asarray(_speed_log_lik(float(n), material, float(thickness), jnp.asarray(speeds),
+                                         law.k, law.beta, law.dispersion))
         w = np.exp(like - like.max())
         cdf = np.cumsum(w) / w.sum()
         alpha = (1 - level) / 2
@@ -273,6 +274,27 @@ class Calibration:
     def __repr__(self) -> str:
         ps = ", ".join(f"{n}={self.parameters[n]['median']:.4g}" for n in ("k", "beta", "dispersion"))
         return f"Calibration({ps}, samples={self.n_samples}, path={str(self.path)!r})"
+
+
+@jax.jit
+def _mixture_cdf(grid, means, dispersion):
+    """P(N <= grid) under the mixture of negative binomials over the posterior samples."""
+    return jax.vmap(lambda m, r: count_cdf(grid, m, r))(means, dispersion).mean(axis=0)
+
+
+@eqx.filter_jit
+def _central_speeds(material, thickness, n, k, beta):
+    """The speed whose mean count is ``n`` [m/s], per posterior sample."""
+    return speed_for_count(material, thickness, n, SimpleNamespace(k=k, beta=beta))
+
+
+@eqx.filter_jit
+def _speed_log_lik(n, material, thickness, speeds, k, beta, dispersion):
+    """log P(n | speed) averaged over posterior samples (up to a constant), per grid speed."""
+    vs = v_star(material, thickness, speeds)  # (G,)
+    means = k[:, None] * vs[None, :] ** beta[:, None]  # (S, G)
+    logp = count_log_pmf(n, means, dispersion[:, None])
+    return jax.scipy.special.logsumexp(logp, axis=0)  # a log-uniform prior in V adds nothing
 
 
 def make_record(*, parameters: dict, samples: dict[str, np.ndarray], diagnostics: dict,

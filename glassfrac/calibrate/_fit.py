@@ -36,7 +36,7 @@ from ._model import (
     ObservationData,
     log_posterior,
     log_posterior_active_batch,
-    to_natural,
+    natural_values,
     to_unconstrained,
 )
 
@@ -149,7 +149,7 @@ def fit_map(data: ObservationData, *, rtol: float = 1e-8, atol: float = 1e-8,
         np.linalg.cholesky(cov)
     except np.linalg.LinAlgError:
         cov = np.diag(np.clip(np.abs(np.diag(np.asarray(hinv))), 1e-8, 1.0))
-    values = {k: float(v) for k, v in to_natural(jnp.asarray(u)).items()}
+    values = {k: float(v) for k, v in natural_values(u).items()}
     return MapResult(u=u, values=values, log_posterior=lp, covariance=cov, steps=int(steps),
                      converged=bool(ok))
 
@@ -200,8 +200,16 @@ def sample_posterior(data: ObservationData, start: MapResult, *, seed: int, walk
     u_fixed = jnp.asarray(start.u)
     idx = jnp.asarray(active)
 
+    half = walkers // 2
+
     def log_prob(u):
-        return np.asarray(log_posterior_active_batch(jnp.asarray(u), data, u_fixed, idx))
+        # emcee asks for all walkers once (the start) and for half of them at every move:
+        # evaluating in halves keeps one compiled shape.
+        u = np.asarray(u)
+        return np.concatenate([
+            np.asarray(log_posterior_active_batch(jnp.asarray(u[i:i + half]), data, u_fixed, idx))
+            for i in range(0, len(u), half)
+        ])
 
     sampler = emcee.EnsembleSampler(walkers, nact, log_prob, vectorize=True)
     # emcee draws its moves from a numpy RandomState; seed it from ours, never the global one.
@@ -225,7 +233,7 @@ def sample_posterior(data: ObservationData, start: MapResult, *, seed: int, walk
     for j, p in enumerate(PARAMETERS):
         chain[:, j] = p.loc + p.scale * rng.standard_normal(size)  # prior draws (uninformed)
     chain[:, active] = chain_act
-    natural = {k: np.asarray(v) for k, v in to_natural(jnp.asarray(chain)).items()}
+    natural = natural_values(chain)
     tau = np.zeros(ndim)
     tau[:] = 1.0  # iid prior draws: autocorrelation time 1 step of the thinned chain
     tau[active] = tau_act

@@ -68,6 +68,7 @@ __all__ = [
     "ObservationData",
     "build_data",
     "to_natural",
+    "natural_values",
     "to_unconstrained",
     "log_prior",
     "log_likelihood",
@@ -101,7 +102,7 @@ class Prior:
 
     @property
     def median(self) -> float:
-        return float(to_natural_one(self, self.loc))
+        return math.exp(self.loc) + self.offset if self.transform == "log" else 1 / (1 + math.exp(-self.loc))
 
     def describe(self) -> str:
         if self.transform == "log":
@@ -128,6 +129,17 @@ def to_natural_one(prior: Prior, u):
     if prior.transform == "log":
         return jnp.exp(u) + prior.offset
     return jax.nn.sigmoid(u)
+
+
+def natural_values(u) -> dict[str, np.ndarray]:
+    """:func:`to_natural` in NumPy, for host-side summaries: eager JAX would compile a small
+    program per operation and shape, seconds in all on a busy machine."""
+    u = np.asarray(u, dtype=float)
+    out = {}
+    for i, p in enumerate(PARAMETERS):
+        ui = u[..., i]
+        out[p.name] = np.exp(ui) + p.offset if p.transform == "log" else 1.0 / (1.0 + np.exp(-ui))
+    return out
 
 
 def to_natural(u) -> dict[str, Any]:
@@ -402,6 +414,9 @@ def log_posterior(u, data: ObservationData, jacobian: bool = True):
         lp = lp + _log_jacobian(u)
     return jnp.where(jnp.isfinite(lp), lp, -jnp.inf)
 
+
+# Per-observation terms at one point (residual tables, reports).
+pointwise_jit = jax.jit(pointwise)
 
 # One compiled function per data shape, shared by every caller.
 log_posterior_batch = jax.jit(jax.vmap(log_posterior, in_axes=(0, None)))

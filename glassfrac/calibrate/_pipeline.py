@@ -23,7 +23,7 @@ from ._extract import ExtractionResult, extract
 from ._file import Calibration, make_record, summarise
 from ._fit import MapResult, Posterior, fit_map, sample_posterior
 from ._manifest import Manifest, ManifestRow, SkippedRow, read_manifest
-from ._model import Observation, ObservationData, build_data, pointwise, to_natural
+from ._model import Observation, ObservationData, build_data, natural_values, pointwise_jit
 
 __all__ = ["CalibrationRun", "calibrate", "calibrate_observations", "observations_from_rows",
            "observation"]
@@ -92,8 +92,8 @@ def observations_from_rows(rows: list[ManifestRow], extraction: ExtractionResult
 
 
 def _residuals(observations: list[Observation], data: ObservationData, map_u) -> list[dict]:
-    th = {k: float(v) for k, v in to_natural(jnp.asarray(map_u)).items()}
-    parts = {k: np.asarray(v) for k, v in pointwise(jnp.asarray(map_u), data).items()}
+    th = {k: float(v) for k, v in natural_values(map_u).items()}
+    parts = {k: np.asarray(v) for k, v in pointwise_jit(jnp.asarray(map_u), data).items()}
     out = []
     for i, o in enumerate(observations):
         vs = float(data.v_star[i])

@@ -171,11 +171,14 @@ def check_output(path: str, force: bool, allowed: tuple[str, ...]) -> Path:
 @pattern_options
 @click.option("--impacts", "impacts_file", type=click.Path(dir_okay=False),
               help="YAML/JSON list of timed impacts (position, speed, time, overrides).")
+@click.option("--calibration", "calibration_file", type=click.Path(dir_okay=False),
+              help="Calibration file from `glassfrac calibrate`: each seed draws the law and "
+                   "the calibrated controls from its posterior (flags still override).")
 @click.option("-o", "--output", required=True, help="Output file: .svg, .png or .json.")
 @click.option("--force", is_flag=True, help="Overwrite the output file if it exists.")
 def generate_cmd(material_name, material_file, youngs, poisson, density, fracture_energy,
                  toughness, thickness, speed, pane, impact, seed, impactor_mass,
-                 impactor_diameter, impacts_file, output, force, **flags):
+                 impactor_diameter, impacts_file, calibration_file, output, force, **flags):
     """Generate a crack pattern and write it as SVG, PNG or JSON."""
     out = check_output(output, force, (".svg", ".png", ".json"))
     positive("--thickness", thickness, "m")
@@ -193,6 +196,12 @@ def generate_cmd(material_name, material_file, youngs, poisson, density, fractur
 
     from ..pattern import generate, rectangle
 
+    cal = None
+    if calibration_file is not None:
+        from ..calibrate import load_calibration
+
+        cal = load_calibration(calibration_file)
+
     impacts = (
         _read_impacts(impacts_file, {"speed": speed})
         if impacts_file
@@ -204,6 +213,15 @@ def generate_cmd(material_name, material_file, youngs, poisson, density, fractur
     plist = []
     for imp, k in zip(impacts, param_keys):
         positive("--speed", imp["speed"], "m/s")
+        if cal is not None:
+            from ..params import Impactor
+
+            plist.append(cal.pattern_params(
+                material, thickness, imp["speed"], key=k, impact=imp["position"], pane_size=pane,
+                impactor=Impactor(mass=impactor_mass, diameter=impactor_diameter),
+                **{**overrides, **imp["overrides"]},
+            ))
+            continue
         plist.append(params_from_flags(
             material, thickness, imp["speed"], pane=pane, impact=imp["position"],
             impactor_mass=impactor_mass, impactor_diameter=impactor_diameter, key=k,

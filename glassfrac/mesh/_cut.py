@@ -3,10 +3,12 @@
 The crack polylines are noded together with the outline (shapely ``unary_union``) and
 polygonized into cells; cracks that do not close a cell (dangles) do not separate glass and
 make no fragment. Cells below a minimum area are merged into the neighbour they share most
-boundary with (counted, never dropped). Then:
+boundary with (counted, never dropped), on the cells' adjacency graph, with one union per
+merged group at the end. Then:
 
 * flat path (a slab of parallel faces, any outline): each cell is extruded through the
-  thickness exactly, in float64, with :func:`manifold3d.triangulate` for the caps;
+  thickness exactly, in float64, with :func:`manifold3d.triangulate` for the caps, all cells
+  in one vectorised pass;
 * general path (any watertight mesh): the mesh is split by manifold3d with prisms of cell
   unions, halving the set of cells at each level (``Manifold.split`` returns both sides of one
   cut, so every bit of glass ends in exactly one leaf and volume is conserved by
@@ -178,7 +180,7 @@ def cells_from_pattern(pattern, outline) -> list:
     ids = np.repeat(np.arange(len(lines)), [len(ln) for ln in lines])
     cracks = shapely.multilinestrings(shapely.linestrings(np.concatenate(lines), indices=ids))
     noded = shapely.unary_union([cracks, outline.boundary])
-    polys = shapely.get_parts(shapely.polygonize(shapely.get_parts(noded)))
+    polys = shapely.get_parts(shapely.polygonize([noded]))
     # polygonize also closes the holes of an outline with holes: keep what lies inside it
     shapely.prepare(outline)
     areas = shapely.area(polys)
@@ -342,7 +344,8 @@ def extrude_cells(cells: list, slab: Slab):
     # an edge is a crack unless no other cell has it (then it is on the outline); a vertex
     # dropped by a union would break that pairing, so check against the outline's length
     outline_edge = e["count"] == 1
-    if abs(float(e["length"][outline_edge].sum()) - slab.outline.length) > 1e-9 * slab.outline.length:
+    perimeter = slab.outline.length
+    if abs(float(e["length"][outline_edge].sum()) - perimeter) > 1e-9 * perimeter:
         boundary = slab.outline.boundary
         minx, miny, maxx, maxy = slab.outline.bounds
         tol = 1e-9 * max(maxx - minx, maxy - miny)

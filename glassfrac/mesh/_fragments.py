@@ -29,7 +29,9 @@ class Fragment:
         volume: [m^3].
         mass: density x volume [kg].
         centroid: (3,) centre of mass [m].
-        inertia: (3, 3) inertia tensor about the centroid in world axes [kg m^2].
+        inertia: (3, 3) inertia tensor about the centroid in world axes (the input mesh's
+            frame) [kg m^2], density x the mesh's second-moment integrals; symmetric positive
+            definite, principal moments obey the triangle inequality.
         velocity: (3,) initial linear velocity [m/s] from the force falloff.
         crack_faces: (n_faces,) bool, True for the new crack faces.
         cell: index of the pattern cell it came from.
@@ -84,8 +86,11 @@ def mass_properties(pieces, density: float):
     tris = np.concatenate([np.asarray(p[0], float)[np.asarray(p[1])] for p in pieces])
     owner = np.repeat(np.arange(len(pieces)), n_tri)
     tris = tris - ref[owner][:, None, :]
-    p0, p1, p2 = tris[:, 0], tris[:, 1], tris[:, 2]
-    d = np.cross(p1 - p0, p2 - p0)
+    # (vertex, coordinate, triangle): every operand below is a contiguous row of length N
+    p0, p1, p2 = np.ascontiguousarray(tris.transpose(1, 2, 0))
+    e1, e2 = p1 - p0, p2 - p0
+    d = np.stack([e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
+                  e1[0] * e2[1] - e1[1] * e2[0]])
     t0 = p0 + p1
     f1 = t0 + p2
     t1 = p0 * p0
@@ -95,14 +100,13 @@ def mass_properties(pieces, density: float):
     g0 = f2 + p0 * (f1 + p0)
     g1 = f2 + p1 * (f1 + p1)
     g2 = f2 + p2 * (f1 + p2)
-    x = (0, 1, 2)
-    y = (1, 2, 0)  # for the products x*y, y*z, z*x
     terms = np.stack([
-        d[:, 0] * f1[:, 0],
-        d[:, 0] * f2[:, 0], d[:, 1] * f2[:, 1], d[:, 2] * f2[:, 2],
-        d[:, 0] * f3[:, 0], d[:, 1] * f3[:, 1], d[:, 2] * f3[:, 2],
-        *[d[:, a] * (p0[:, b] * g0[:, a] + p1[:, b] * g1[:, a] + p2[:, b] * g2[:, a])
-          for a, b in zip(x, y)],
+        d[0] * f1[0],
+        d[0] * f2[0], d[1] * f2[1], d[2] * f2[2],
+        d[0] * f3[0], d[1] * f3[1], d[2] * f3[2],
+        # the products x*y, y*z, z*x
+        *[d[a] * (p0[b] * g0[a] + p1[b] * g1[a] + p2[b] * g2[a])
+          for a, b in ((0, 1), (1, 2), (2, 0))],
     ], axis=1)
     if np.all(n_tri > 0):
         integral = np.add.reduceat(terms, np.r_[0, np.cumsum(n_tri)[:-1]], axis=0)

@@ -100,9 +100,10 @@ class Capacity(eqx.Module):
         """Room for a pattern with these (concrete) parameters on ``outline``.
 
         Branch slots and arcs follow the expected number of cracks at each depth (the closed
-        form of :mod:`glassfrac.pattern.stats`) with a margin of four standard deviations;
-        sizes are rounded up coarsely so that most parameters share a compiled function
-        (compiling costs seconds, a few more slots microseconds).
+        form of :mod:`glassfrac.pattern.stats`) with a margin of three standard deviations (an overflow retries with more room);
+        sizes are rounded up so that nearby parameters share a compiled function (the CLI
+        also keeps compiled functions on disk). Capacity is most of the run time: slots and
+        arcs are computed whether used or not.
         """
         from .stats import expected_crossings
 
@@ -112,7 +113,7 @@ class Capacity(eqx.Module):
         if bool(p.terminate):
             reach = min(reach, float(p.terminate_distance))
         step = float(p.step)
-        steps = _pow2(int(math.ceil(reach / step * 1.25)) + 8, 32)
+        steps = _round_up(int(math.ceil(reach / step * 1.2)) + 4, 16)
         n = max(int(p.n_radial), 1)
         q = float(p.branch_prob)
         slots = []
@@ -122,16 +123,16 @@ class Capacity(eqx.Module):
             entering = 2.0 * alive * (1.0 - (1.0 - qd) ** steps)  # expected at depth d + 1
             if entering < 1e-3 and slots:
                 break
-            slots.append(min(_pow2(int(entering + 4.0 * math.sqrt(entering + 1.0) + 4), 16), 8192))
+            slots.append(min(_round_up(int(entering + 3.0 * math.sqrt(entering + 1.0) + 2), 16), 8192))
             alive = entering
         r_max = min(reach, float(p.ring_radius) * float(p.ring_growth) ** max(int(p.n_rings) - 1, 0))
         crossings = float(expected_crossings(r_max, n_radial=n, step=step, branch_prob=q,
                                              max_depth=len(slots)))
-        max_arcs = _pow2(int(crossings + 4 * math.sqrt(crossings + 1) + 8), 32)
+        max_arcs = _round_up(int(crossings + 3 * math.sqrt(crossings + 1) + 4), 16)
         # Arcs between neighbours are about 2 pi r / n long; room for a few steps more.
         arc_len = 2 * math.pi * r_max / n
-        arc_points = min(_pow2(int(math.ceil(arc_len / float(p.ring_step))) + 4, 8), 64)
-        radials = _pow2(n, 16)
+        arc_points = min(_round_up(int(math.ceil(arc_len / float(p.ring_step))) + 3, 8), 64)
+        radials = _round_up(n, 8)
         return cls(
             max_radials=radials,
             max_steps=steps,
@@ -156,8 +157,8 @@ class Capacity(eqx.Module):
         )
 
 
-def _pow2(n: int, minimum: int) -> int:
-    return max(minimum, 1 << max(int(n) - 1, 0).bit_length())
+def _round_up(n: int, multiple: int) -> int:
+    return max(multiple, -(-int(n) // multiple) * multiple)
 
 
 class RawPattern(eqx.Module):

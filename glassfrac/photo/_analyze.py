@@ -26,8 +26,9 @@ __all__ = ["Measurement", "analyze"]
 class Measurement:
     """What :func:`analyze` measured; lengths in photo pixels (x right, y down).
 
-    ``crossings`` is the crossing profile n(r) as ``[radius_px, count]`` pairs. Tempered-glass
-    results (``fragments``, ``dicing``) are present when asked for. ``debug`` holds the
+    ``crossings`` is the crossing profile n(r) as ``[radius_px, count]`` pairs;
+    ``count_radius_px`` the radius the radial count belongs to (just outside the crushed
+    zone). Tempered-glass results (``fragments``, ``dicing``) are present when asked for. ``debug`` holds the
     working-resolution maps for the overlay and is not part of :meth:`to_dict`.
     """
 
@@ -43,6 +44,7 @@ class Measurement:
     ring_radii_px: list[float] = dataclasses.field(default_factory=list)
     crossings: list[tuple[float, int]] = dataclasses.field(default_factory=list)
     crushed_zone_radius_px: float | None = None
+    count_radius_px: float | None = None
     warnings: list[str] = dataclasses.field(default_factory=list)
     image_size: tuple[int, int] | None = None
     working_scale: float | None = None
@@ -67,7 +69,8 @@ class Measurement:
             "ring_radii_px": [round(float(r), 1) for r in self.ring_radii_px],
             "crossings": [[round(float(r), 1), int(n)] for r, n in self.crossings],
             "crushed_zone_radius_px": None if self.crushed_zone_radius_px is None else round(self.crushed_zone_radius_px, 1),
-            "warnings": list(self.warnings),
+            "count_radius_px": None if self.count_radius_px is None else round(self.count_radius_px, 1),
+        "warnings": list(self.warnings),
             "image_size": None if self.image_size is None else list(self.image_size),
             "working_scale": self.working_scale,
             "px_per_mm": None if self.pixel_scale is None else self.pixel_scale / 1000.0,
@@ -158,6 +161,10 @@ def analyze(
     m.warnings += counts.warnings
     m.crushed_zone_radius_px = counts.crushed_radius / scale
     m.crossings = [(r / scale, n) for r, n in counts.profile]
+    # Each track is read on the inner half of the counting annulus: its middle is the radius
+    # the count belongs to (a count of cracks depends on the radius, as they branch).
+    r_in, r_out = counts.count_radii
+    m.count_radius_px = float(r_in + 0.25 * (r_out - r_in)) / scale
     if center is None and m.center_support is not None and m.center_support < 0.22:
         m.reason = (
             f"the crack pieces do not converge on one point (only {100 * m.center_support:.0f}% "

@@ -4,7 +4,8 @@ Radial cracks run away from the impact, so their line elements point at it, and 
 do in an oblique view (a perspective maps lines through a point to lines through its image).
 Scene edges, text, boxes and ring arcs give line elements too, but they do not all point at one
 place. The score of a candidate centre is how sharply the skeleton's line elements (directions
-from the Hessian of the crack map) line up with the rays from it; the best candidate of a grid
+from the Hessian of the crack map) line up with the rays from it, counted per direction sector so that votes
+from all round beat as many from one line; the best candidate of a grid
 is refined around itself. :func:`segments` gives the straight pieces (OpenCV's probabilistic
 Hough transform) that the overlay draws.
 """
@@ -17,6 +18,8 @@ import math
 import numpy as np
 
 __all__ = ["Center", "find_center"]
+
+N_SECTORS = 12  # direction sectors around a candidate centre (30 deg each)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,9 +59,10 @@ def find_center(
     """The point the crack line elements converge on, or None without enough crack pixels.
 
     Each skeleton pixel is a line element (its Hessian direction). A candidate centre scores
-    the mean of ``cos(angle)**8`` between each element and the ray from the candidate to it
-    (1 for a perfect star, 0.27 for directions at random), so only precise alignment counts
-    and one long straight line cannot outvote many radials. A coarse grid over the photo is
+    ``cos(angle)**8`` between each element and the ray from the candidate to it, so only
+    precise alignment counts; the votes are summed per 30 deg sector around the candidate and
+    the sectors' square roots added, so that votes from many directions (an impact) beat as
+    many from one line. A coarse grid over the photo is
     refined twice around its best cell.
     """
     ys, xs = np.nonzero(skeleton)
@@ -76,7 +80,7 @@ def find_center(
     r_min2 = np.float32(r_min * r_min)
     inv = np.float32(1.0 / (0.25 * diag))
 
-    def score(cands: np.ndarray) -> np.ndarray:
+    def score(cands: np.ndarray, sectors: bool) -> np.ndarray:
         out = np.empty(len(cands), np.float32)
         for i in range(0, len(cands), 128):
             c = cands[i:i + 128].astype(np.float32)
@@ -86,18 +90,30 @@ def find_center(
             cos2 = (vx * ux_ + vy * uy_) ** 2 / (d2 + np.float32(1e-6))
             cos8 = (cos2 * cos2) ** 2
             wgt = (d2 > r_min2) / (np.float32(1.0) + np.sqrt(d2) * inv)
-            out[i:i + 128] = (wgt * cos8).sum(-1) / np.maximum(wgt.sum(-1), 1e-6)
+            vote = wgt * cos8
+            if not sectors:
+                out[i:i + 128] = vote.sum(-1) / np.maximum(wgt.sum(-1), 1e-6)
+                continue
+            # Votes summed per direction sector around the candidate and added up under a
+            # square root: an impact gets them from all round, a point on one crack (or on a
+            # scene edge, a text line) from one or two sectors only, however long the line.
+            sector = ((np.arctan2(vy, vx) + np.float32(np.pi)) * np.float32(N_SECTORS / (2 * np.pi))).astype(np.int8)
+            acc = np.zeros(len(c), np.float32)
+            for k in range(N_SECTORS):
+                acc += np.sqrt((vote * (sector == k)).sum(-1))
+            out[i:i + 128] = acc / np.sqrt(np.maximum(wgt.sum(-1), 1e-6))
         return out
 
     step = diag / 40.0
     gx = np.arange(step / 2, w, step)
     gy = np.arange(step / 2, h, step)
     cands = np.stack(np.meshgrid(gx, gy), -1).reshape(-1, 2).astype(np.float32)
-    best = cands[int(np.argmax(score(cands)))]
+    best = cands[int(np.argmax(score(cands, True)))]
     for _ in range(3):
         offs = np.linspace(-1.5 * step, 1.5 * step, 9)
         cands = (best + np.stack(np.meshgrid(offs, offs), -1).reshape(-1, 2)).astype(np.float32)
-        s = score(cands)
+        # Near the winner the plain mean is sharper than the sector sum.
+        s = score(cands, False)
         best = cands[int(np.argmax(s))]
         step /= 4.0
     v = px - best

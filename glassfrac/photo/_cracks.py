@@ -4,7 +4,7 @@ A crack seen through glass is a thin line that is lighter than what is behind it
 catches the light and darker where it does not, often both in one photo. So the map is a
 Sato-style ridge measure of both polarities (Hessian eigenvalues from scikit-image at two
 scales), with the step-edge response of the scene behind the glass removed (a step gives as much
-curvature as a ridge beside it, but a ridge has no gradient on its centre line), on an image
+curvature as a ridge beside it, but a ridge falls off on both sides and a step on one), on an image
 normalised by its local contrast so that cracks in shadow count like cracks in the sky. Pixels
 are kept by hysteresis between two thresholds, small blobs dropped, and the result thinned to
 a one-pixel skeleton. Big photos are reduced to a working resolution first in a way that keeps
@@ -140,6 +140,7 @@ def crack_map(
     ux = np.zeros(gray.shape, np.float32)
     uy = np.zeros(gray.shape, np.float32)
     texture = None
+    grid = np.mgrid[0:gray.shape[0], 0:gray.shape[1]].astype(np.float32)
     for s in sigmas:
         hrr, hrc, hcc = hessian_matrix(norm, s, mode="reflect", order="rc", use_gaussian_derivatives=False)
         l1, l2 = hessian_matrix_eigvals([hrr, hrc, hcc])  # l1 >= l2
@@ -147,12 +148,19 @@ def crack_map(
             energy = (s * s * (np.abs(l1) + np.abs(l2))).astype(np.float32)
             texture = cv2.GaussianBlur(energy, (0, 0), 3.0 * s) / np.float32(high)
         smooth = cv2.GaussianBlur(norm, (0, 0), s)
-        gx = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
-        gy = cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
-        grad = np.sqrt(gx * gx + gy * gy)
         s2 = s * s
-        bright = s2 * (-l2 - np.abs(l1)) - s * grad
-        dark = s2 * (l1 - np.abs(l2)) - s * grad
+        phi = 0.5 * np.arctan2(2.0 * hrc, hrr - hcc)  # eigenvector of l1 in (row, col)
+        # A step edge curves as much as a ridge beside it; what tells them apart is the two
+        # sides: a light ridge is lighter than both, a step only than one. Each response is
+        # scaled by how evenly its two sides (2 sigma across the line) fall off, which also
+        # keeps ridges on a smooth ramp of light (the crushed zone's halo) and ridges crowded
+        # by a neighbour (near the impact), where subtracting the gradient would drop them.
+        cphi = np.cos(phi).astype(np.float32)
+        sphi = np.sin(phi).astype(np.float32)
+        d2s = np.float32(2.0 * s)
+        # Normal of a light ridge: phi + 90 deg, i.e. (row, col) = (-sin, cos); of a dark one: phi.
+        bright = s2 * (-l2 - np.abs(l1)) * _two_sided(smooth, grid, -d2s * sphi, d2s * cphi, +1)
+        dark = s2 * (l1 - np.abs(l2)) * _two_sided(smooth, grid, d2s * cphi, d2s * sphi, -1)
         # A light crack has dark side lobes in the Hessian (and a dark one light lobes), at
         # about half its strength: a response beside a stronger one of the other polarity is
         # such a lobe, not a crack.
@@ -173,7 +181,6 @@ def crack_map(
         best = np.where(better, strength, best)
         pol = np.where(better, np.where(bright >= dark, 1, -1), pol).astype(np.int8)
         # Along-crack direction: the eigenvector of the smaller-magnitude eigenvalue.
-        phi = 0.5 * np.arctan2(2.0 * hrc, hrr - hcc)  # eigenvector of l1 in (row, col)
         along = np.where(bright >= dark, phi, phi + np.pi / 2)
         ux = np.where(better, np.sin(along), ux).astype(np.float32)
         uy = np.where(better, np.cos(along), uy).astype(np.float32)
@@ -191,9 +198,43 @@ def crack_map(
     # scale, with a weaker centre line: closing the gap keeps its skeleton one line.
     se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
     mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, se).astype(bool)
-    skeleton = skeletonize(mask)
+    # Centre lines from the ridge itself (its maxima across the crack, as in Steger's line
+    # detector) rather than from the mask's shape: where cracks crowd near the impact their
+    # masks merge into one blob, but each keeps its own ridge crest.
+    crest = _crest(ridge, ux, uy) & mask
+    crest = cv2.morphologyEx(crest.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+    skeleton = skeletonize(crest.astype(bool) & mask)
     pol = np.where(mask, pol, 0).astype(np.int8)
     return CrackMap(gray, ridge, mask, skeleton, ux, uy, pol, texture, scale, (high, low))
+
+
+def _crest(ridge: np.ndarray, ux: np.ndarray, uy: np.ndarray) -> np.ndarray:
+    """Pixels whose ridge strength is not below either neighbour across the crack (1 px along
+    the normal to the crack direction ``ux, uy``)."""
+    import cv2
+
+    h, w = ridge.shape
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    nx, ny = -uy, ux
+    a = cv2.remap(ridge, xx + nx, yy + ny, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    b = cv2.remap(ridge, xx - nx, yy - ny, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return (ridge >= a) & (ridge >= b) & (ridge > 0)
+
+
+def _two_sided(smooth, grid, oy, ox, sign: int) -> np.ndarray:
+    """How evenly ``smooth`` falls off on both sides of each pixel, at the offsets ``oy, ox``
+    [px] across the line: min/max of the two drops (light ridges: ``sign`` +1, dark: -1), 0
+    where one side does not drop (a step edge), 1 for a symmetric ridge."""
+    import cv2
+
+    yy, xx = grid
+    a = cv2.remap(smooth, xx + ox, yy + oy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    b = cv2.remap(smooth, xx - ox, yy - oy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    da = sign * (smooth - a)
+    db = sign * (smooth - b)
+    lo = np.minimum(da, db)
+    hi = np.maximum(np.maximum(da, db), np.float32(1e-6))
+    return np.clip(lo / hi, 0.0, 1.0).astype(np.float32)
 
 
 def _drop_small(mask: np.ndarray, min_size: int) -> np.ndarray:

@@ -26,7 +26,7 @@ import numpy as np
 from .._errors import GlassfracError
 from ..pattern import Crack, CrackPattern, rectangle
 
-__all__ = ["LEVELS", "render_photo", "handmade_star"]
+__all__ = ["LEVELS", "render_photo", "handmade_star", "truth_crossings"]
 
 # Each level: ranges (lo, hi) drawn uniformly, or fixed values.
 LEVELS: dict[str, dict[str, Any]] = {
@@ -160,7 +160,8 @@ def render_photo(
     (rows, cols, 3) RGB, ``truth`` a dict with ``center_xy`` [px, x right, y down],
     ``n_radial`` (crack crossings of the circle of radius ``count_radius_px`` just outside the
     crushed zone), ``n_radial_pattern`` (radial cracks of that impact in the pattern),
-    ``n_rings``, ``ring_radii_px``, ``crushed_zone_radius_px``, ``px_per_m``, ``level``.
+    ``n_rings``, ``ring_radii_px``, ``crushed_zone_radius_px``, ``cracks_px`` (the radial and
+    branch cracks as polylines [photo px], for :func:`truth_crossings`), ``px_per_m``, ``level``.
     """
     import cv2
     import shapely
@@ -332,10 +333,8 @@ def render_photo(
 
     # --- truth ----------------------------------------------------------------------------
     r_count = 1.3 * r_crush + 0.02 * short
-    circle = shapely.Point(center).buffer(r_count, 256).exterior
-    lines = shapely.MultiLineString([to_px(c.points) for c in own])
-    hit = circle.intersection(lines)
-    n_cross = len(shapely.get_parts(hit)) if not hit.is_empty else 0
+    cracks_px = [to_px(c.points) for c in own]
+    n_cross = _crossings(cracks_px, center, r_count)
     rings = _ring_truth(pattern, impact, to_px, center, r_crush, (h, w))
     truth = {
         "center_xy": [float(center[0]), float(center[1])],
@@ -345,12 +344,32 @@ def render_photo(
         "n_rings": len(rings),
         "ring_radii_px": rings,
         "crushed_zone_radius_px": float(r_crush),
+        "cracks_px": [p.tolist() for p in cracks_px],
         "px_per_m": float(scale),
         "level": level,
         "seed": int(seed),
         "size": [h, w],
     }
     return out, truth
+
+
+def _crossings(cracks_px, center, radius: float) -> int:
+    import shapely
+
+    circle = shapely.Point(center).buffer(radius, 256).exterior
+    hit = circle.intersection(shapely.MultiLineString([np.asarray(p) for p in cracks_px]))
+    return len(shapely.get_parts(hit)) if not hit.is_empty else 0
+
+
+def truth_crossings(truth: dict[str, Any], radius: float, center=None) -> int:
+    """Crossings of the rendered radial and branch cracks (``truth["cracks_px"]``) with the
+    circle of ``radius`` [photo px] around ``center`` (default: the true impact centre).
+
+    With the radius at which an analysis counted, this is the truth to compare its count
+    with: ``truth["n_radial"]`` is the same at ``truth["count_radius_px"]``.
+    """
+    c = truth["center_xy"] if center is None else center
+    return _crossings(truth["cracks_px"], c, float(radius))
 
 
 def _ring_truth(pattern, impact, to_px, center, r_crush, size) -> list[float]:
