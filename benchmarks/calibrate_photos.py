@@ -13,6 +13,7 @@ Three fits, to tell the model from the measurement:
 * ``pattern_truth``: the generated patterns' radial counts (what the law drew).
 
     .venv/bin/python benchmarks/calibrate_photos.py [--n 48] [--size 500] [--level easy]
+        [--materials soda-lime,pmma]
 
 Writes benchmarks/results/calibrate_photos.json. Machine: 2 cores shared, 24 GiB, noisy.
 """
@@ -72,12 +73,17 @@ def main():
     ap.add_argument("--walkers", type=int, default=32)
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--seed", type=int, default=0)
+    # Glass and acrylic: PMMA's V* (about 1 to 20) sits far below glass's (20 to 1000), so the
+    # set spans three decades of V* and pins the intercept k, which glass alone leaves as an
+    # extrapolation strongly tied to beta.
+    ap.add_argument("--materials", default="soda-lime,pmma")
     args = ap.parse_args()
+    materials = tuple(m.strip() for m in args.materials.split(","))
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         t = time.perf_counter()
         rows, truths = simulate_photos(args.n, d, key=jr.key(args.seed), size_px=args.size,
-                                       level=args.level, speeds=(1.0, 40.0),
+                                       level=args.level, speeds=(1.0, 40.0), materials=materials,
                                        thicknesses=(2e-3, 10e-3))
         render_s = time.perf_counter() - t
         write_manifest(rows, d / "photos.csv")
@@ -113,7 +119,7 @@ def main():
     figures = {
         "settings": {"n": args.n, "size_px": args.size, "level": args.level, "walkers": args.walkers,
                      "steps": args.steps, "seed": args.seed, "speeds_m_s": [1.0, 40.0],
-                     "thicknesses_m": [2e-3, 10e-3], "materials": ["soda-lime", "borosilicate"]},
+                     "thicknesses_m": [2e-3, 10e-3], "materials": list(materials)},
         "truth": TRUTH,
         "counts": counts,
         "fits": fits,

@@ -156,8 +156,6 @@ def photo_section(outdir: Path) -> str:
     ])
 
 
-SECTIONS: list[Callable[[Path], str]] = [predictions_section, pattern_section]
-SECTIONS.append(photo_section)
 
 
 def scene_section(outdir: Path) -> str:
@@ -189,7 +187,6 @@ def scene_section(outdir: Path) -> str:
     ])
 
 
-SECTIONS.append(scene_section)
 
 
 def fracture_section(outdir: Path) -> str:
@@ -232,7 +229,6 @@ def fracture_section(outdir: Path) -> str:
     ])
 
 
-SECTIONS.append(fracture_section)
 
 
 def calibration_section(outdir: Path) -> str:
@@ -241,14 +237,13 @@ def calibration_section(outdir: Path) -> str:
 
     import jax
 
-    jax.config.update("jax_enable_x64", True)  # the fit needs float64 log-likelihoods
-
     from .calibrate import ChainTooShortWarning, calibrate, write_report
 
     path = Path(__file__).resolve().parents[1] / "fixtures" / "calibration" / "counts.csv"
     if not path.is_file():
         return "## Calibration\n\nThe counts fixture (fixtures/calibration/counts.csv) is not here."
-    with warnings.catch_warnings():
+    # The fit needs float64 log-likelihoods; only here, so the other sections keep float32.
+    with warnings.catch_warnings(), jax.enable_x64(True):
         warnings.simplefilter("ignore", ChainTooShortWarning)  # a demo-sized chain
         run = calibrate(path, seed=0, walkers=16, steps=150, cache_dir=None, progress=False)
     out = outdir / "calibration"
@@ -273,7 +268,15 @@ def calibration_section(outdir: Path) -> str:
     ])
 
 
-SECTIONS.append(calibration_section)
+# In the order of the data flow (DESIGN.md): physics, pattern, photo, calibration, mesh, scene.
+SECTIONS: list[Callable[[Path], str]] = [
+    predictions_section,
+    pattern_section,
+    photo_section,
+    calibration_section,
+    fracture_section,
+    scene_section,
+]
 
 
 def run_demo(outdir: str | Path) -> Path:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 
 import numpy as np
 
@@ -81,9 +82,13 @@ def count_cracks(
     center: tuple[float, float],
     *,
     crushed_radius: float | None = None,
+    ridge: np.ndarray | None = None,
+    ridge_floor: float | None = None,
 ) -> Counts:
     """Count cracks on circles around ``center`` (x, y) [working px]; ``crushed_radius`` [px]
-    overrides the measured crushed zone."""
+    overrides the measured crushed zone. With ``ridge`` (the continuous ridge strength) and
+    ``ridge_floor`` (its low hysteresis threshold, same units) the radial count reads the
+    crests of the ridge along the circles instead of the skeleton."""
     import cv2
 
     h, w = skeleton.shape
@@ -126,17 +131,21 @@ def count_cracks(
 
     # --- radial count: crack tracks through an annulus just outside the crushed zone -----
     # Far enough out that crowded radials are apart, close enough that few have branched.
-    r_in = max(1.1 * crushed_radius + 0.01 * short, r_a + 0.005 * short)
+    import os; _f = float(os.environ.get("GF_RIN", "1.1")); _g = float(os.environ.get("GF_RING", "0.01"))
+    r_in = max(_f * crushed_radius + _g * short, r_a + 0.005 * short)
     r_out = 1.5 * r_in + 0.02 * short
     pol, ins = _radial_polar(crack_u8, center, r_out)
     n_theta = pol.shape[0]
     lo_c, hi_c = int(math.floor(r_in)), int(math.ceil(r_out))
-    band = pol[:, lo_c:hi_c + 1].astype(np.uint8)
+    if ridge is not None and ridge_floor is not None:
+        band = _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, ridge_floor)
+    else:
+        band = pol[:, lo_c:hi_c + 1].astype(np.uint8)
     valid = float(ins[:, lo_c:hi_c + 1].all(axis=1).mean())
     # A crack broken by a gap along its length (real cracks are broken lines) is one track.
-    gap = max(3, int(round(0.15 * (hi_c - lo_c)))) | 1
+    gap = max(3, int(round(float(os.environ.get("GF_GAP", "0.15")) * (hi_c - lo_c)))) | 1
     band = cv2.morphologyEx(band, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_RECT, (gap, 1)))
-    tracks, angles = _tracks(band, 0.5)
+    tracks, angles = _tracks(band, float(os.environ.get("GF_EXT", "0.5")))
     n_lo, _ = _tracks(band, 0.75)
     n_hi, _ = _tracks(band, 0.3)
     scale_up = 1.0 / max(valid, 1e-6)
@@ -199,6 +208,42 @@ def _radial_polar(crack: np.ndarray, center, r_max: float):
     pol, ins = _polar(crack, center, r_max, n_theta)
     se = cv2.getStructuringElement(cv2.MORPH_RECT, (5, 1))
     return cv2.morphologyEx(pol.astype(np.uint8), cv2.MORPH_OPEN, se) > 0, ins
+
+
+def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor) -> np.ndarray:
+    """Where the ridge crests cross each circle of the annulus: a (n_theta, radius) mask of
+    the peaks of the ridge strength along each circle, sampled bilinearly (a thin crack that
+    the rounded samples of a skeleton step over still raises the profile) after a grey opening
+    along the radius (what runs outwards stays; rings and specks drop). Two cracks count as two
+    when their crests are apart, however close their masks, which is where skeletons merge."""
+    import cv2
+    from scipy.signal import find_peaks
+
+    n_r = int(math.ceil(r_out)) + 1
+    h, w = ridge.shape
+    t = (2 * np.pi / n_theta) * np.arange(n_theta, dtype=np.float32)
+    r = np.arange(n_r, dtype=np.float32)
+    mx = (np.float32(center[0]) + np.cos(t)[:, None] * r[None]).astype(np.float32)
+    my = (np.float32(center[1]) + np.sin(t)[:, None] * r[None]).astype(np.float32)
+    pol = cv2.remap(ridge.astype(np.float32), mx, my, cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    pol = cv2.morphologyEx(pol, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_RECT, (5, 1)))
+    band = np.zeros((n_theta, hi_c - lo_c + 1), np.uint8)
+    pad = n_theta // 8
+    for j, c in enumerate(range(lo_c, hi_c + 1)):
+        prof = pol[:, min(c, n_r - 1)]
+        rows_per_px = n_theta / (2 * math.pi * max(c, 1))
+        # Crests closer than ~1.5 crack widths (3 px) are one crack seen by two filter scales.
+        ext = np.r_[prof[-pad:], prof, prof[:pad]]
+        pk, _ = find_peaks(ext, height=float(os.environ.get("GF_H", "1")) * floor, prominence=float(os.environ.get("GF_PROM", "0.5")) * floor,
+                           distance=max(1, int(round(3 * rows_per_px))))
+        pk = pk - pad
+        pk = np.unique(pk[(pk >= 0) & (pk < n_theta)])
+        band[pk, j] = 1
+    # Let a crest drift by about a pixel of arc from one circle to the next (a curved crack, a
+    # centre a pixel off) and stay one track.
+    k = max(1, int(round(n_theta / (2 * math.pi * max(lo_c, 1)))))
+    return cv2.dilate(band, np.ones((2 * k + 1, 1), np.uint8), borderType=cv2.BORDER_WRAP if False else cv2.BORDER_CONSTANT)
 
 
 def _tracks(band: np.ndarray, min_extent: float) -> tuple[int, np.ndarray]:
