@@ -123,7 +123,7 @@ def test_dask_local_cluster_matches_serial(photo_set, serial, tmp_path):
     distributed = pytest.importorskip("distributed")
     _, rows = photo_set
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address=":0") as cluster:
         res = extract(rows, scheduler=cluster.scheduler_address, cache_dir=tmp_path / "c",
                       progress=False)
         assert res.computed == 3

@@ -200,16 +200,6 @@ class _Cracks(NamedTuple):
 # --- geometry helpers (JAX) ---------------------------------------------------------------
 
 
-def _inside(pt, outline):
-    """Even-odd point-in-polygon test for a simple polygon (E, 2)."""
-    a = outline
-    b = jnp.roll(outline, -1, axis=0)
-    crosses = (a[:, 1] > pt[1]) != (b[:, 1] > pt[1])
-    denom = jnp.where(crosses, b[:, 1] - a[:, 1], 1.0)
-    x_at = a[:, 0] + (pt[1] - a[:, 1]) * (b[:, 0] - a[:, 0]) / denom
-    return jnp.sum(crosses & (pt[0] < x_at)) % 2 == 1
-
-
 def _edge_hit(p0, p1, outline):
     """Smallest t in (0, 1] where the segment p0 -> p1 meets the outline (inf if none)."""
     a = outline
