@@ -4,9 +4,12 @@ Patterns come from the JAX generator (glassfrac.pattern.generate) with radial co
 0-3 rings; each is rendered by glassfrac.photo.synth at every difficulty level. The seeds
 (SEED0 and up) were never used while the analysis was developed (see the note at SEED0). Reports per level: exact radial count, within +-1, within +-15 %,
 within max(1, 15 %), centre error [px], exact ring count. Writes
-benchmarks/results/photo_accuracy.json.
+benchmarks/results/photo_accuracy.json. With ``--true-centre easy,medium`` the photos of those
+levels are also analysed with the true centre given: a diagnostic that separates the errors of
+the count from those of the centre (reported as ``given_centre`` per level).
 
     .venv/bin/python benchmarks/photo_accuracy.py [--per-level 80] [--size 768x1024]
+        [--true-centre easy,medium]
 """
 
 from __future__ import annotations
@@ -33,7 +36,8 @@ SEED0 = 7_340_000
 # photo's pixels (after the perspective), i.e. the number of cracks leaving the crushed zone,
 # which is what analyze reports. Forks inside that circle count twice, later ones once.
 # Since rework 3 the truth is taken at the analysis's own count_radius_px (same definition,
-# same radius). Seeds 920000-920029 were used in rework 3 (dev set), 900000-900039 while
+# same radius). Seeds 930000-930029 were the dev set of rework 4 (ridge-crest counting);
+# 920000-920029 were used in rework 3 (dev set), 900000-900039 while
 # reworking the counting (rework 2); earlier
 # development used 0-99, 1000-1099 and 5000-5099.
 
@@ -42,14 +46,21 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--per-level", type=int, default=80)
     ap.add_argument("--size", default="768x1024")
+    ap.add_argument("--seed0", type=int, default=SEED0, help="first seed (dev runs: not SEED0)")
+    ap.add_argument("--true-centre", default="", help="levels also analysed with the true centre")
     args = ap.parse_args()
     rows_, cols_ = (int(v) for v in args.size.split("x"))
     jax.config.update("jax_enable_x64", True)
     cap = Capacity()
     results = {lv: [] for lv in LEVELS}
+    given_levels = [lv for lv in args.true_centre.split(",") if lv]
+    for lv in given_levels:
+        if lv not in LEVELS:
+            ap.error(f"--true-centre: unknown level {lv!r}; one of {list(LEVELS)}")
+    given = {lv: [] for lv in given_levels}
     t0 = time.time()
     for i in range(args.per_level):
-        seed = SEED0 + i
+        seed = args.seed0 + i
         rng = np.random.default_rng(seed)
         pp = PatternParams(
             n_radial=int(rng.integers(3, 25)), n_rings=int(rng.integers(0, 4)),
@@ -70,6 +81,11 @@ def main():
             if m.center_xy is not None:
                 rec["center_err"] = float(np.hypot(*np.subtract(m.center_xy, truth["center_xy"])))
             results[lv].append(rec)
+            if lv in given:
+                mg = analyze(img, center=truth["center_xy"])
+                tg = (truth_crossings(truth, mg.count_radius_px) if mg.count_radius_px is not None
+                      else truth["n_radial"])
+                given[lv].append({"seed": seed, "truth": tg, "n": mg.n_radial, "found": mg.found})
         print(f"{i + 1}/{args.per_level} patterns, {time.time() - t0:.0f} s", flush=True)
     summary = {}
     for lv, recs in results.items():
@@ -98,9 +114,24 @@ def main():
               f"+-1 {s['within_1']:.2f} +-15% {s['within_15pct']:.2f} "
               f"max(1,15%) {s['within_max_1_15pct']:.2f} centre {s['center_err_px_median']:.1f}px "
               f"(p90 {s['center_err_px_p90']:.1f}, missing {s['center_missing']:.2f}) rings {s['rings_exact']:.2f}")
+    for lv, recs in given.items():
+        t = np.array([r["truth"] for r in recs], float)
+        n = np.array([r["n"] if r["n"] is not None else -99 for r in recs], float)
+        err = np.abs(n - t)
+        g = {
+            "photos": len(recs),
+            "exact": float(np.mean(err == 0)),
+            "within_1": float(np.mean(err <= 1)),
+            "within_max_1_15pct": float(np.mean(err <= np.maximum(1, 0.15 * t))),
+            "bias": float(np.mean((n - t)[n >= 0])) if (n >= 0).any() else None,
+        }
+        summary[lv]["given_centre"] = g
+        print(f"{lv:8s} given centre: exact {g['exact']:.2f} +-1 {g['within_1']:.2f} "
+              f"max(1,15%) {g['within_max_1_15pct']:.2f} bias {g['bias']:+.2f}")
     out = {
         "machine": f"{platform.processor() or platform.machine()}, 2 cores shared, 24 GiB, noisy",
-        "size": [rows_, cols_], "seed0": SEED0, "summary": summary, "records": results,
+        "size": [rows_, cols_], "seed0": args.seed0, "summary": summary, "records": results,
+        "given_centre_records": given,
         "targets": {"easy_exact": 0.95, "extreme_within_max_1_15pct": 0.80},
     }
     path = Path(__file__).parent / "results" / "photo_accuracy.json"

@@ -107,3 +107,28 @@ def test_real_tempered_photos(refdata):
             close += err < 25
     # The impact of a dicing fan is found on most of them (the annotation is hand-placed).
     assert close >= len(rows) - 1
+
+
+def test_crests_keep_crowded_cracks_apart():
+    """Two cracks 5 px apart on the counting circle, with masks that merge into one blob,
+    still give two crests along every circle and so two tracks; a faint speck gives none."""
+    import cv2
+
+    from glassfrac.photo._count import _peak_band, _tracks
+
+    h = w = 201
+    c = (100.0, 100.0)
+    lines = np.zeros((h, w), np.float32)
+    angles = [0.3, 0.3 + 5.0 / 40.0, 2.0, 3.5, 5.0]  # rad; the first two 5 px apart at r = 40
+    for a in angles:
+        p0 = (int(round(c[0] + 10 * np.cos(a))), int(round(c[1] + 10 * np.sin(a))))
+        p1 = (int(round(c[0] + 95 * np.cos(a))), int(round(c[1] + 95 * np.sin(a))))
+        cv2.line(lines, p0, p1, 1.0, 1, cv2.LINE_AA)
+    cv2.circle(lines, (60, 150), 1, 1.0, -1)  # a speck between the radials
+    ridge = cv2.GaussianBlur(lines, (0, 0), 1.2) * 0.5
+    band = _peak_band(ridge, c, 60.0, 400, 36, 60, 0.02)
+    n, found = _tracks(band, 0.5)
+    assert n == len(angles)
+    # The two crowded ones are found where they are, not merged into one between them.
+    got = np.sort(np.mod(found, 2 * np.pi))
+    assert np.min(np.abs(got[:, None] - np.array(angles)[None]), axis=0).max() < 0.05

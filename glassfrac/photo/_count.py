@@ -5,8 +5,13 @@ columns radius) and opened with a short segment along the radius, which keeps wh
 outwards (radial and branch cracks) and drops rings, scene edges across the rays and specks
 without relying on crack directions (unreliable where wide cracks crowd near the impact).
 Inside the crushed zone the radials cannot be told apart, so its edge is where the long
-radial tracks begin. The radial count is the number of tracks through an annulus just outside
-it: gaps along a crack are closed first (real cracks are broken lines), a track must cross
+radial tracks begin. The radial count is the number of tracks through an annulus a little
+outside it. There the continuous ridge strength (not the skeleton) is read along each circle
+with bilinear samples, after a grey opening along the radius, and each circle's crests (peaks
+of that angular profile above a noise-set floor, at least 3 px of arc apart) mark where a
+crack crosses it: two crowded cracks whose masks and skeletons merge keep two crests, and a
+thin crack that rounded skeleton samples step over still raises the profile. Then gaps along
+a crack are closed (real cracks are broken lines), a track must cross
 half the annulus (specks and flakes do not), and each track counts by its crossings on its
 inner half, so a crack that forks inside the annulus counts once while two that touch count
 twice; the interval comes from stricter and looser track lengths. The crossing profile n(r)
@@ -18,7 +23,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 
 import numpy as np
 
@@ -26,6 +30,15 @@ __all__ = ["Counts", "count_cracks"]
 
 RADIAL_COS = 0.57  # |cos| between crack and radius above which a pixel is "radial" (~55 deg)
 RING_COS = 0.5  # below which it is "ring-like" (within 30 deg of the tangent)
+# The counting annulus starts this many crushed-zone radii out (plus 1 % of the short side):
+# radials crowd at the edge of the crushed zone and fork further out. (Further out, 1.4, they
+# are more often apart, but the circles leave small photos sooner and fewer one-sided scene
+# edges get rejected; not a clear gain on the dev set.)
+COUNT_GAP = 1.1
+# A crest counts on one circle from this fraction of the low hysteresis threshold (itself
+# set from the photo's noise): a track must then persist over half the annulus, which is
+# the evidence a single pixel threshold cannot give for faint cracks.
+CREST_HEIGHT = 0.7
 
 
 @dataclasses.dataclass
@@ -131,8 +144,7 @@ def count_cracks(
 
     # --- radial count: crack tracks through an annulus just outside the crushed zone -----
     # Far enough out that crowded radials are apart, close enough that few have branched.
-    import os; _f = float(os.environ.get("GF_RIN", "1.1")); _g = float(os.environ.get("GF_RING", "0.01"))
-    r_in = max(_f * crushed_radius + _g * short, r_a + 0.005 * short)
+    r_in = max(COUNT_GAP * crushed_radius + 0.01 * short, r_a + 0.005 * short)
     r_out = 1.5 * r_in + 0.02 * short
     pol, ins = _radial_polar(crack_u8, center, r_out)
     n_theta = pol.shape[0]
@@ -143,9 +155,18 @@ def count_cracks(
         band = pol[:, lo_c:hi_c + 1].astype(np.uint8)
     valid = float(ins[:, lo_c:hi_c + 1].all(axis=1).mean())
     # A crack broken by a gap along its length (real cracks are broken lines) is one track.
-    gap = max(3, int(round(float(os.environ.get("GF_GAP", "0.15")) * (hi_c - lo_c)))) | 1
+    gap = max(3, int(round(0.15 * (hi_c - lo_c)))) | 1
     band = cv2.morphologyEx(band, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_RECT, (gap, 1)))
-    tracks, angles = _tracks(band, float(os.environ.get("GF_EXT", "0.5")))
+    tracks, angles = _tracks(band, 0.5)
+    if ridge is not None and ridge_floor is not None:
+        # The crests refine a count that the crack map itself must support: without two
+        # skeleton tracks through the annulus there is no star (a soft scene edge raises
+        # faint crests too).
+        skel = cv2.morphologyEx(pol[:, lo_c:hi_c + 1].astype(np.uint8), cv2.MORPH_CLOSE,
+                                cv2.getStructuringElement(cv2.MORPH_RECT, (gap, 1)))
+        n_skel, _ = _tracks(skel, 0.5)
+        if n_skel < 2:
+            tracks, angles = n_skel, angles[:n_skel]
     n_lo, _ = _tracks(band, 0.75)
     n_hi, _ = _tracks(band, 0.3)
     scale_up = 1.0 / max(valid, 1e-6)
@@ -220,7 +241,6 @@ def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor) -> np.ndarray:
     from scipy.signal import find_peaks
 
     n_r = int(math.ceil(r_out)) + 1
-    h, w = ridge.shape
     t = (2 * np.pi / n_theta) * np.arange(n_theta, dtype=np.float32)
     r = np.arange(n_r, dtype=np.float32)
     mx = (np.float32(center[0]) + np.cos(t)[:, None] * r[None]).astype(np.float32)
@@ -235,7 +255,7 @@ def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor) -> np.ndarray:
         rows_per_px = n_theta / (2 * math.pi * max(c, 1))
         # Crests closer than ~1.5 crack widths (3 px) are one crack seen by two filter scales.
         ext = np.r_[prof[-pad:], prof, prof[:pad]]
-        pk, _ = find_peaks(ext, height=float(os.environ.get("GF_H", "1")) * floor, prominence=float(os.environ.get("GF_PROM", "0.5")) * floor,
+        pk, _ = find_peaks(ext, height=CREST_HEIGHT * floor, prominence=0.5 * floor,
                            distance=max(1, int(round(3 * rows_per_px))))
         pk = pk - pad
         pk = np.unique(pk[(pk >= 0) & (pk < n_theta)])
@@ -243,7 +263,7 @@ def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor) -> np.ndarray:
     # Let a crest drift by about a pixel of arc from one circle to the next (a curved crack, a
     # centre a pixel off) and stay one track.
     k = max(1, int(round(n_theta / (2 * math.pi * max(lo_c, 1)))))
-    return cv2.dilate(band, np.ones((2 * k + 1, 1), np.uint8), borderType=cv2.BORDER_WRAP if False else cv2.BORDER_CONSTANT)
+    return cv2.dilate(band, np.ones((2 * k + 1, 1), np.uint8))
 
 
 def _tracks(band: np.ndarray, min_extent: float) -> tuple[int, np.ndarray]:
