@@ -30,13 +30,18 @@ from glassfrac.pattern._generate import Capacity
 from glassfrac.photo import analyze
 from glassfrac.photo.synth import LEVELS, render_photo, truth_crossings
 
-SEED0 = 7_340_000
+SEED0 = 7_450_000
 # The truth radial count is render_photo's ``n_radial``: the crossings of the radial and
 # branch cracks with the circle of radius 1.3 x crushed zone + 2 % of the short side, in the
 # photo's pixels (after the perspective), i.e. the number of cracks leaving the crushed zone,
 # which is what analyze reports. Forks inside that circle count twice, later ones once.
 # Since rework 3 the truth is taken at the analysis's own count_radius_px (same definition,
-# same radius). Seeds 930000-930029 were the dev set of rework 4 (ridge-crest counting);
+# same radius). Since rework 5 crossings whose drawn strokes touch on that circle (closer than
+# half their two widths plus 1 px) count once, as they are one line in the photo; the count of
+# every crossing is kept as truth_all_crossings and summarised as exact_all_crossings.
+# Rework 5 (side-lobe and weak-crest filters, counting 2.5 crushed-zone radii out) used seeds
+# 960000-960029 and 961000-961023 while developing; its figures come from SEED0 = 7450000 on,
+# never run before (the round-4 figures came from 7340000 on). Seeds 930000-930029 were the dev set of rework 4 (ridge-crest counting);
 # 920000-920029 were used in rework 3 (dev set), 900000-900039 while
 # reworking the counting (rework 2); earlier
 # development used 0-99, 1000-1099 and 5000-5099.
@@ -75,7 +80,10 @@ def main():
             # figure is kept as truth_fixed_radius.
             t_n = (truth_crossings(truth, m.count_radius_px) if m.count_radius_px is not None
                    else truth["n_radial"])
+            t_all = (truth_crossings(truth, m.count_radius_px, merge=False)
+                     if m.count_radius_px is not None else None)
             rec = {"seed": seed, "truth": t_n, "truth_fixed_radius": truth["n_radial"],
+                   "truth_all_crossings": t_all,
                    "rings_truth": truth["n_rings"],
                    "found": m.found, "n": m.n_radial, "rings": m.n_rings, "seconds": m.seconds}
             if m.center_xy is not None:
@@ -100,6 +108,7 @@ def main():
             "photos": len(recs),
             "found": float(np.mean([r["found"] for r in recs])),
             "exact": float(np.mean(err == 0)),
+            "exact_all_crossings": float(np.mean([r["n"] == r["truth_all_crossings"] for r in recs])),
             "within_1": float(np.mean(err <= 1)),
             "within_15pct": float(np.mean(err <= 0.15 * t)),
             "within_max_1_15pct": float(np.mean(err <= np.maximum(1, 0.15 * t))),

@@ -52,6 +52,9 @@ def _value(x):
     return None if isinstance(x, jax.core.Tracer) else float(x)
 
 
+MIN_BRANCH_DECAY = 1.1
+
+
 class PatternParams(eqx.Module):
     """The controls of one impact's crack pattern (SI units, radians).
 
@@ -61,7 +64,10 @@ class PatternParams(eqx.Module):
         curviness: std of the direction change per step [rad] (>= 0).
         jaggedness: std of the sideways jitter of each point, as a fraction of ``step``.
         branch_prob: probability per step that a crack branches, in [0, 1]; a branch ends the
-            crack and starts two, ``branch_angle`` apart, each with probability ``p**2``.
+            crack and starts two, ``branch_angle`` apart, each with probability
+            ``p**branch_decay``.
+        branch_decay: exponent of the branching probability from one depth to the next (>= 1.1;
+            2, the original tool's ``p -> p**2``, by default; calibration fits it).
         branch_angle: angle between the two new branches [rad], in [0, pi].
     Concentric cracks:
         n_rings: number of rings (>= 0), at radii ``ring_radius * ring_growth**i``.
@@ -84,6 +90,7 @@ class PatternParams(eqx.Module):
     curviness: Any = 0.05
     jaggedness: Any = 0.15
     branch_prob: Any = 0.02
+    branch_decay: Any = 2.0
     branch_angle: Any = math.radians(30.0)
     n_rings: Any = 4
     ring_step: Any = 0.015
@@ -113,6 +120,9 @@ class PatternParams(eqx.Module):
         for name in ("curviness", "jaggedness", "ring_curviness", "ring_jaggedness"):
             check(name, lambda v: 0 <= v < math.inf, ">= 0")
         check("branch_prob", lambda v: 0 <= v <= 1, "a probability in [0, 1]")
+        check("branch_decay", lambda v: MIN_BRANCH_DECAY <= v < math.inf, f">= {MIN_BRANCH_DECAY}",
+              "children branch with p**decay, less often than their parent (the closed-form "
+              "crack counts need each depth's probability distinct)")
         check("ring_completeness", lambda v: 0 <= v <= 1, "a probability in [0, 1]")
         check("ring_spread", lambda v: 0 <= v < 2, "in [0, 2)")
         check("branch_angle", lambda v: 0 <= v <= math.pi, "in [0, pi] rad (0 to 180 deg)")

@@ -85,6 +85,7 @@ def test_several_timed_impacts(tmp_path):
         (["--rings", "-1"], "must be >= 0"),
         (["--branch-prob", "1.5"], "[0, 1]"),
         (["--ring-growth", "0.9"], "must be > 1"),
+        (["--branch-decay", "1"], "branch_decay must be >= 1.1"),
         (["--impact", "2m,0m"], "outside the pane"),
         (["--impact", "2m"], "2 comma-separated values"),
         (["--pane", "1m,0m"], "must be > 0"),

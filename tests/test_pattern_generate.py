@@ -188,6 +188,7 @@ def test_load_errors(tmp_path):
         ({"branch_prob": 1.2}, r"probability in \[0, 1\]"),
         ({"branch_prob": -0.1}, "branch_prob"),
         ({"ring_growth": 1.0}, "ring_growth must be > 1"),
+        ({"branch_decay": 1.0}, r"branch_decay must be >= 1\.1"),
         ({"ring_completeness": 2.0}, "ring_completeness"),
         ({"step": 0.0}, "step"),
     ],

@@ -59,6 +59,21 @@ def test_crossings_by_depth_sum_and_shape():
     assert np.allclose(flat, 10.0)
 
 
+def test_branch_decay_sets_how_fast_branching_dies_out():
+    kw = dict(n_radial=10, step=0.02, branch_prob=0.08, max_depth=DEPTH)
+    slow = stats.expected_crossings(RADII, branch_decay=1.2, **kw)  # slower decay
+    default = stats.expected_crossings(RADII, **kw)
+    assert np.allclose(default, stats.expected_crossings(RADII, branch_decay=2.0, **kw))
+    assert np.all(slow[1:] > default[1:]) and slow[0] >= default[0]
+    # the generator makes room for the deeper trees a slow decay grows
+    from glassfrac.pattern import rectangle
+    from glassfrac.pattern._generate import Capacity
+
+    pane = rectangle(1.0, 1.0)
+    roomy = Capacity.for_params(P.replace(branch_decay=1.2), pane)
+    assert sum(roomy.branch_slots) > sum(Capacity.for_params(P, pane).branch_slots)
+
+
 def test_ring_counts_match_expectation(batch):
     counts = np.asarray(jax.vmap(lambda r: stats.raw_rings_within(r, RADII))(batch))
     expected = np.asarray(stats.expected_rings_within(RADII, n_rings=6, ring_radius=0.03,

@@ -33,6 +33,18 @@ def test_truth_crossings_at_any_radius():
     assert truth_crossings(t, 1.0, center=(1e4, 1e4)) == 0
 
 
+def test_touching_crossings_count_once():
+    # Two cracks 1 px apart at r = 50 px, drawn 3.4 px wide, are one line in the photo; a
+    # third far from them is another. Without merging, every crossing counts.
+    truth = {"center_xy": [0.0, 0.0], "widths_px": [3.4, 3.4, 3.4],
+             "cracks_px": [[[0, 0], [100, 0]], [[0, 0], [100, 2]], [[0, 0], [0, -100]]]}
+    assert truth_crossings(truth, 50.0) == 2
+    assert truth_crossings(truth, 50.0, merge=False) == 3
+    # farther out the two have parted (6 px apart at r = 200): three lines
+    truth["cracks_px"] = [[[0, 0], [400, 0]], [[0, 0], [400, 12]], [[0, 0], [0, -400]]]
+    assert truth_crossings(truth, 200.0) == 3
+
+
 def test_bad_arguments():
     pat = handmade_star(0, n_radial=5, n_rings=0)
     with pytest.raises(GlassfracError, match="level"):

@@ -43,7 +43,8 @@ __all__ = ["Calibration", "load_calibration", "SCHEMA", "SCHEMA_VERSION"]
 
 SCHEMA = "glassfrac.calibration"
 SCHEMA_VERSION = 1
-_PATTERN_CONTROLS = {"branch_prob": "branch_prob", "ring_growth": "ring_growth"}
+_PATTERN_CONTROLS = {"branch_prob": "branch_prob", "branch_decay": "branch_decay",
+                     "ring_growth": "ring_growth"}
 
 
 def _versions() -> dict[str, str]:
@@ -166,16 +167,18 @@ class Calibration:
     def pattern_overrides(self, material: Material, thickness: float, speed: float, *,
                           key: jax.Array | None = None, which: str = "median",
                           impactor=None, pane_size=(1.0, 1.0)) -> dict[str, Any]:
-        """Pattern controls the calibration sets: ``branch_prob``, ``ring_radius`` (the fitted
+        """Pattern controls the calibration sets: ``branch_prob``, ``branch_decay``, ``ring_radius`` (the fitted
         scale times the physics default for this impact), ``ring_growth``; only those its data
         constrained. With ``key``, from one posterior draw; else at ``which`` (median/map)."""
-        from ..params import DEFAULT_IMPACTOR, pattern_params
+        from ..params import DEFAULT_IMPACTOR, MIN_BRANCH_DECAY, pattern_params
 
         values = self.draw(key) if key is not None else {n: self.value(n, which) for n in PARAMETER_NAMES}
         informed = {n: bool(self.parameters[n].get("informed", True)) for n in PARAMETER_NAMES}
         out: dict[str, Any] = {}
         if informed["branch_prob"]:
             out["branch_prob"] = min(max(values["branch_prob"], 0.0), 1.0)
+        if informed["branch_decay"]:
+            out["branch_decay"] = max(values["branch_decay"], MIN_BRANCH_DECAY)
         if informed["ring_growth"]:
             out["ring_growth"] = max(values["ring_growth"], 1.0 + 1e-6)
         if informed["ring_scale"]:

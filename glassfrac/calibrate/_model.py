@@ -16,7 +16,7 @@ dispersion          negative-binomial r, var = m + m^2/r      lognormal, median 
 branch_prob         branching probability per generator step  logit-normal, median 0.02,
                                                               sd(logit) 1.5 [logit]
 branch_decay        children branch with p**decay             lognormal, median 2 (the
-                                                              generator's p -> p^2),
+                                                              original tool's p -> p^2),
                                                               sd(log) 0.3 [log]
 ring_scale          first-ring radius / physics default       lognormal, median 1, sd(log) 0.7
                     sqrt(c h tau)                             [log]

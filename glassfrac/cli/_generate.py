@@ -23,6 +23,7 @@ PATTERN_FLAGS: list[tuple[str, str, Any, str]] = [
     ("--curviness", "curviness", Quantity("angle"), "Radial direction change per step, e.g. '3 deg'."),
     ("--jaggedness", "jaggedness", float, "Radial sideways jitter per point, as a fraction of the step."),
     ("--branch-prob", "branch_prob", float, "Branching probability per step, in [0, 1]."),
+    ("--branch-decay", "branch_decay", float, "Children branch with p**decay (>= 1.1; default 2)."),
     ("--branch-angle", "branch_angle", Quantity("angle"), "Angle between two branches, e.g. '30 deg'."),
     ("--rings", "n_rings", int, "Number of concentric rings."),
     ("--ring-radius", "ring_radius", Quantity("length"), "Radius of the first ring, e.g. '3 cm'."),

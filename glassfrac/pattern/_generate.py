@@ -8,9 +8,9 @@ The process (DESIGN.md, steps 3-4; thesis chapter III):
    it advances by ``step``, and each emitted point is jittered sideways by
    ``jaggedness * step * N(0, 1)``. It stops where it leaves the outline or passes the
    terminating distance; its last segment is clipped there, so it ends exactly on the edge.
-3. After each step a crack of depth ``d`` branches with probability ``p**(2**d)``: it ends, and
-   two cracks of depth ``d + 1`` start at that point, ``branch_angle`` apart around its
-   direction (the thesis's recursive p -> p^2).
+3. After each step a crack of depth ``d`` branches with probability ``p**(decay**d)``: it ends,
+   and two cracks of depth ``d + 1`` start at that point, ``branch_angle`` apart around its
+   direction (``branch_decay`` 2 by default: the thesis's recursive p -> p^2).
 4. Concentric cracks come after the radials: ring ``i`` at radius ``r0 g**i`` (with a small
    log-normal ``ring_spread``) is made of arcs between the neighbouring cracks where they cross
    that radius; each arc exists with probability ``ring_completeness`` and has its own
@@ -116,10 +116,11 @@ class Capacity(eqx.Module):
         steps = _round_up(int(math.ceil(reach / step * 1.2)) + 4, 16)
         n = max(int(p.n_radial), 1)
         q = float(p.branch_prob)
+        decay = float(p.branch_decay)
         slots = []
         alive = float(n)  # expected lineages entering depth d
         while len(slots) < 10:
-            qd = q ** (2.0 ** len(slots))
+            qd = q ** (decay ** len(slots))
             entering = 2.0 * alive * (1.0 - (1.0 - qd) ** steps)  # expected at depth d + 1
             if entering < 1e-3 and slots:
                 break
@@ -127,7 +128,7 @@ class Capacity(eqx.Module):
             alive = entering
         r_max = min(reach, float(p.ring_radius) * float(p.ring_growth) ** max(int(p.n_rings) - 1, 0))
         crossings = float(expected_crossings(r_max, n_radial=n, step=step, branch_prob=q,
-                                             max_depth=len(slots)))
+                                             max_depth=len(slots), branch_decay=decay))
         max_arcs = _round_up(int(crossings + 3 * math.sqrt(crossings + 1) + 4), 16)
         # Arcs between neighbours are about 2 pi r / n long; room for a few steps more.
         arc_len = 2 * math.pi * r_max / n
@@ -323,7 +324,7 @@ def _crack_stage(p: PatternParams, key, outline, cap: Capacity) -> _Cracks:
     def level(carry, inputs):
         starts, theta, active, parents, overflow = carry
         d, level_key = inputs
-        q = jnp.asarray(p.branch_prob, dtype) ** (2.0**d)
+        q = jnp.asarray(p.branch_prob, dtype) ** (jnp.asarray(p.branch_decay, dtype) ** d)
         last_level = d + 1 >= n_levels
         keys = jr.split(level_key, size)
         # At the deepest level branching is switched off; a draw that would have branched

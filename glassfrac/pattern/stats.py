@@ -66,15 +66,17 @@ def _tail(m, q):
 
 
 @functools.partial(jax.jit, static_argnames=("max_depth",))
-def expected_crossings_by_depth(r, *, n_radial, step, branch_prob, max_depth: int = 3):
+def expected_crossings_by_depth(r, *, n_radial, step, branch_prob, max_depth: int = 3,
+                                branch_decay=2.0):
     """Mean number of cracks of each depth 0..max_depth crossing radius ``r`` [m].
 
     Args:
         r: radius [m] (any shape).
         n_radial: number of radial cracks.
         step: crack step [m].
-        branch_prob: branching probability per step p (depth d branches with p**(2**d)).
+        branch_prob: branching probability per step p (depth d branches with p**(decay**d)).
         max_depth: the deepest level (cracks there no longer branch, as in the generator).
+        branch_decay: the exponent ``decay`` (2: the original tool's p -> p**2).
 
     Returns:
         An array of shape (max_depth + 1,) + shape(r).
@@ -84,7 +86,7 @@ def expected_crossings_by_depth(r, *, n_radial, step, branch_prob, max_depth: in
     m = K - 1.0
     # A tiny offset keeps the partial fractions finite when p is exactly 0 or 1.
     p = jnp.clip(branch_prob, 1e-12, 1 - 1e-12)
-    q = p ** (2.0 ** jnp.arange(max_depth))
+    q = p ** (jnp.asarray(branch_decay, dtype=r.dtype) ** jnp.arange(max_depth))
     tail = _tail(m, q)  # (D+1,) + shape: P(S_d > m)
     at_most = 1.0 - tail  # P(S_d <= m)
     nxt = jnp.concatenate([at_most[1:], jnp.zeros_like(at_most[:1])])
@@ -92,10 +94,11 @@ def expected_crossings_by_depth(r, *, n_radial, step, branch_prob, max_depth: in
     return n_radial * weights * (at_most - nxt)
 
 
-def expected_crossings(r, *, n_radial, step, branch_prob, max_depth: int = 3):
+def expected_crossings(r, *, n_radial, step, branch_prob, max_depth: int = 3, branch_decay=2.0):
     """Mean number of radial and branch cracks crossing the circle of radius ``r`` [m]."""
     return expected_crossings_by_depth(
-        r, n_radial=n_radial, step=step, branch_prob=branch_prob, max_depth=max_depth
+        r, n_radial=n_radial, step=step, branch_prob=branch_prob, max_depth=max_depth,
+        branch_decay=branch_decay,
     ).sum(axis=0)
 
 
@@ -115,7 +118,8 @@ def expected_length_per_area(R, params: PatternParams, *, max_depth: int = 3):
     K = int(math.ceil(float(R) / float(p.step)))
     k = jnp.arange(1, K + 1) * p.step - 0.5 * p.step
     per_step = expected_crossings(k, n_radial=p.n_radial, step=p.step,
-                                  branch_prob=p.branch_prob, max_depth=max_depth)
+                                  branch_prob=p.branch_prob, max_depth=max_depth,
+                                  branch_decay=p.branch_decay)
     # The last step is only partly inside R.
     frac = jnp.clip((R - (jnp.arange(K) * p.step)) / p.step, 0.0, 1.0)
     radial_len = p.step * jnp.sum(per_step * frac)

@@ -184,10 +184,11 @@ def analyze(
             "(give --center if the impact is known)"
         )
         return _done(m, t0)
-    pts = counts.crossing_points[0] if counts.crossing_points else np.zeros((0, 2))
-    ang = np.sort(np.arctan2(pts[:, 1] - wc[1], pts[:, 0] - wc[0])) if len(pts) else pts
-    widest = float(np.max(np.diff(np.r_[ang, ang[:1] + 2 * math.pi]))) if len(ang) else 2 * math.pi
-    if center is None and widest > 1.25 * math.pi and counts.valid_fraction > 0.97:
+    widest = _widest_visible_gap(counts, wc, cm.shape)
+    # Cracks leave an impact all round. A weakly supported centre (few crack pieces point at
+    # it) must have them on every side; a well supported one may lack a wide sector.
+    limit = 1.25 * math.pi if (m.center_support or 0.0) >= 0.5 else math.pi
+    if center is None and widest > limit:
         # An impact sends cracks all round; lines that meet from one side only are scene
         # edges (or the impact is off the photo, which the visible fraction says).
         m.reason = (
@@ -212,6 +213,25 @@ def analyze(
             "centre: check it on the overlay, or give --center"
         )
     return _done(m, t0)
+
+
+def _widest_visible_gap(counts, center, shape) -> float:
+    """The widest turn [rad] between neighbouring counted crossings, counting only the part
+    of it where the counting circle is inside the photo (a circle cut by the frame leaves no
+    crossings there, and that says nothing about the star)."""
+    pts = counts.crossing_points[0] if counts.crossing_points else np.zeros((0, 2))
+    if not len(pts):
+        return 2 * math.pi
+    ang = np.sort(np.mod(np.arctan2(pts[:, 1] - center[1], pts[:, 0] - center[0]), 2 * math.pi))
+    r = float(counts.count_radii[0])
+    t = np.linspace(0, 2 * math.pi, 720, endpoint=False)
+    x = center[0] + r * np.cos(t)
+    y = center[1] + r * np.sin(t)
+    seen = (x >= 0) & (y >= 0) & (x < shape[1]) & (y < shape[0])
+    # which gap (between crossings i-1 and i) each sample angle falls in
+    gap_of = np.searchsorted(ang, t) % len(ang)
+    visible = np.bincount(gap_of[seen], minlength=len(ang)) * (2 * math.pi / len(t))
+    return float(visible.max())
 
 
 def _done(m: Measurement, t0: float) -> Measurement:

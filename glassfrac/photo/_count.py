@@ -31,14 +31,24 @@ __all__ = ["Counts", "count_cracks"]
 RADIAL_COS = 0.57  # |cos| between crack and radius above which a pixel is "radial" (~55 deg)
 RING_COS = 0.5  # below which it is "ring-like" (within 30 deg of the tangent)
 # The counting annulus starts this many crushed-zone radii out (plus 1 % of the short side):
-# radials crowd at the edge of the crushed zone and fork further out. (Further out, 1.4, they
-# are more often apart, but the circles leave small photos sooner and fewer one-sided scene
-# edges get rejected; not a clear gain on the dev set.)
-COUNT_GAP = 1.1
+# radials crowd at the edge of the crushed zone, where wide cracks touch and the crushed zone's
+# own fine cracks reach out; they fork further out. On the dev photos, 2.5 gave 0.83 exact on
+# easy photos against 0.62 at 1.1 (and 0.62 against 0.46 on medium ones), with no clear change
+# on hard and extreme ones.
+COUNT_GAP = 2.5
 # A crest counts on one circle from this fraction of the low hysteresis threshold (itself
 # set from the photo's noise): a track must then persist over half the annulus, which is
 # the evidence a single pixel threshold cannot give for faint cracks.
 CREST_HEIGHT = 0.7
+# Crests of a circle lower than this fraction of its median strong crest (one at least twice
+# the low threshold) are the scene's or the noise's, not cracks. On the easy and medium dev
+# photos, 95 % of the crests on true crossings were above 0.33 x the median, while half of
+# the others were below 0.2 x.
+PEAK_REL = 0.25
+# A crest within LOBE_PX [px of arc] of one LOBE_RATIO times stronger is the ridge filter's
+# side lobe of that crack (most false crests sat 4 to 10 px from a true one).
+LOBE_PX = 10.0
+LOBE_RATIO = 2.5
 
 
 @dataclasses.dataclass
@@ -255,8 +265,16 @@ def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor) -> np.ndarray:
         rows_per_px = n_theta / (2 * math.pi * max(c, 1))
         # Crests closer than ~1.5 crack widths (3 px) are one crack seen by two filter scales.
         ext = np.r_[prof[-pad:], prof, prof[:pad]]
-        pk, _ = find_peaks(ext, height=CREST_HEIGHT * floor, prominence=0.5 * floor,
-                           distance=max(1, int(round(3 * rows_per_px))))
+        pk, pr = find_peaks(ext, height=CREST_HEIGHT * floor, prominence=0.5 * floor,
+                            distance=max(1, int(round(3 * rows_per_px))))
+        hts = pr["peak_heights"]
+        strong = hts >= 2.0 * floor
+        if strong.any():
+            keep = hts >= PEAK_REL * float(np.median(hts[strong]))
+            # A filter's side lobe: a weak crest beside a much stronger one.
+            near = np.abs(pk[:, None] - pk[None, :]) <= LOBE_PX * rows_per_px
+            keep &= ~(near & (hts[None, :] > LOBE_RATIO * hts[:, None])).any(axis=1)
+            pk, hts = pk[keep], hts[keep]
         pk = pk - pad
         pk = np.unique(pk[(pk >= 0) & (pk < n_theta)])
         band[pk, j] = 1

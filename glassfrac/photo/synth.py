@@ -8,8 +8,9 @@ fine cracks at the impact, small flakes, uneven light and vignetting, a perspect
 become ellipses), text, boxes and watermarks stamped on the image, blur, sensor noise and JPEG
 compression. :data:`LEVELS` goes from ``"easy"`` to ``"extreme"``. The truth is measured on
 the rendered geometry: the impact centre in pixels, the radial count as the crossings of the
-radial and branch cracks with a circle just outside the crushed zone (what the analysis counts),
-and the ring radii.
+radial and branch cracks with a circle just outside the crushed zone (what the analysis counts;
+crossings whose drawn strokes touch there are one line in the photo and count once), and the
+ring radii.
 
 :func:`handmade_star` is a small NumPy star (radials, branches, rings) for tests and examples
 that do not need the JAX generator of :mod:`glassfrac.pattern`.
@@ -81,6 +82,17 @@ def _scene(name: str) -> np.ndarray:
     if img.ndim == 2:
         img = np.stack([img] * 3, axis=-1)
     return np.ascontiguousarray(img[:, :, :3])
+
+
+@functools.lru_cache(maxsize=None)
+def _stroke_width(thick: int) -> float:
+    """Width [px] of the line OpenCV draws with ``thickness=thick`` and anti-aliasing: the
+    ink across it (it is not ``thick``: 2 draws about 3.4 px, 3 and 4 both about 5.4 px)."""
+    import cv2
+
+    a = np.zeros((32, 32), np.uint8)
+    cv2.line(a, (4 * 16, 16 * 16), (28 * 16, 16 * 16), 255, int(thick), cv2.LINE_AA, shift=4)
+    return float(a[:, 16].sum()) / 255.0
 
 
 def _uniform(rng, spec):
@@ -182,7 +194,8 @@ def render_photo(
 
     # --- geometry: metres -> pixels, then the camera tilt --------------------------------
     ipt = pattern.impacts[impact]
-    own = [c for c in pattern.cracks if c.impact == impact and c.kind != "concentric"]
+    own_ids = [i for i, c in enumerate(pattern.cracks) if c.impact == impact and c.kind != "concentric"]
+    own = [pattern.cracks[i] for i in own_ids]
     if not own:
         raise GlassfracError("the pattern has no radial cracks at that impact to photograph")
     reach = np.array([np.linalg.norm(c.points - ipt, axis=1).max() for c in own])
@@ -216,7 +229,8 @@ def render_photo(
     bright = np.zeros((h, w), np.uint8)
     dark = np.zeros((h, w), np.uint8)
     single = rng.random() < 0.5
-    for crack in pattern.cracks:
+    widths: dict[int, float] = {}
+    for index, crack in enumerate(pattern.cracks):
         pts = to_px(crack.points)
         width = _uniform(rng, cfg["width"]) * rng.uniform(0.7, 1.3) * short / 768.0
         if crack.kind == "concentric":
@@ -225,6 +239,7 @@ def render_photo(
         if width < 1.0:
             amp *= width
         thick = max(1, int(round(width)))
+        widths[index] = _stroke_width(thick) * (amp if width < 1.0 else 1.0)
         # Cracks mostly look light against dark scenes and dark against light ones.
         def lit(p):
             x, y = np.clip(np.round(p).astype(int), 0, [w - 1, h - 1])
@@ -334,7 +349,8 @@ def render_photo(
     # --- truth ----------------------------------------------------------------------------
     r_count = 1.3 * r_crush + 0.02 * short
     cracks_px = [to_px(c.points) for c in own]
-    n_cross = _crossings(cracks_px, center, r_count)
+    widths_px = [float(widths[i]) for i in own_ids]
+    n_cross = _crossings(cracks_px, widths_px, center, r_count)
     rings = _ring_truth(pattern, impact, to_px, center, r_crush, (h, w))
     truth = {
         "center_xy": [float(center[0]), float(center[1])],
@@ -345,6 +361,7 @@ def render_photo(
         "ring_radii_px": rings,
         "crushed_zone_radius_px": float(r_crush),
         "cracks_px": [p.tolist() for p in cracks_px],
+        "widths_px": widths_px,
         "px_per_m": float(scale),
         "level": level,
         "seed": int(seed),
@@ -353,23 +370,44 @@ def render_photo(
     return out, truth
 
 
-def _crossings(cracks_px, center, radius: float) -> int:
+def _crossings(cracks_px, widths_px, center, radius: float, merge: bool = True) -> int:
+    """Visible crossings of the cracks with the circle: crossings whose strokes touch there
+    (closer along the circle than half their two widths plus 1 px) are one line in any
+    photograph of them, so they count once."""
     import shapely
 
-    circle = shapely.Point(center).buffer(radius, 256).exterior
-    hit = circle.intersection(shapely.MultiLineString([np.asarray(p) for p in cracks_px]))
-    return len(shapely.get_parts(hit)) if not hit.is_empty else 0
+    circle = shapely.Point(center).buffer(radius, 512).exterior
+    angles, half = [], []
+    for pts, wd in zip(cracks_px, widths_px):
+        hit = circle.intersection(shapely.LineString(np.asarray(pts)))
+        for p in shapely.get_parts(hit) if not hit.is_empty else []:
+            if p.geom_type != "Point":  # a crack running along the circle: one crossing
+                p = p.centroid
+            angles.append(math.atan2(p.y - center[1], p.x - center[0]))
+            half.append(0.5 * wd)
+    if len(angles) < 2 or not merge:
+        return len(angles)
+    order = np.argsort(angles)
+    a = np.asarray(angles)[order]
+    hw = np.asarray(half)[order]
+    gap = np.diff(np.r_[a, a[0] + 2 * np.pi]) * radius  # arc to the next crossing [px]
+    touch = gap < hw + np.roll(hw, -1) + 1.0
+    if touch.all():
+        return 1
+    return int((~touch).sum())
 
 
-def truth_crossings(truth: dict[str, Any], radius: float, center=None) -> int:
-    """Crossings of the rendered radial and branch cracks (``truth["cracks_px"]``) with the
-    circle of ``radius`` [photo px] around ``center`` (default: the true impact centre).
+def truth_crossings(truth: dict[str, Any], radius: float, center=None, *, merge: bool = True) -> int:
+    """Visible crossings of the rendered radial and branch cracks (``truth["cracks_px"]``) with
+    the circle of ``radius`` [photo px] around ``center`` (default: the true impact centre).
+    Crossings whose rendered strokes touch on the circle (closer than half their two widths
+    plus 1 px) are one line in the photo and count once (``merge=False``: every crossing).
 
     With the radius at which an analysis counted, this is the truth to compare its count
     with: ``truth["n_radial"]`` is the same at ``truth["count_radius_px"]``.
     """
     c = truth["center_xy"] if center is None else center
-    return _crossings(truth["cracks_px"], c, float(radius))
+    return _crossings(truth["cracks_px"], truth["widths_px"], c, float(radius), merge)
 
 
 def _ring_truth(pattern, impact, to_px, center, r_crush, size) -> list[float]:
