@@ -7,9 +7,14 @@ draws from TRUTH (k 2.1, beta 0.45, dispersion 25), photographed by
 glassfrac.photo.synth.render_photo, analysed by glassfrac.photo.analyze through the manifest.
 Three fits, to tell the model from the measurement:
 
-* ``photos``: the counts the photo analysis extracted (the real pipeline);
-* ``render_truth``: the same rows with the render's true crossing count of the counting circle
-  as a hand count (what a perfect analysis would report);
+* ``photos``: the counts the photo analysis extracted (the real pipeline: each photo count is
+  modelled as the visible lines on the analysis's counting circle, with branching and
+  crowding; glassfrac.calibrate._model);
+* ``render_truth``: the render's true visible crossings of its counting circle
+  (glassfrac.photo.synth.truth_crossings: what a perfect analysis would report), given to the
+  model as photo measurements (count radius, mean drawn crack width, pixel scale);
+* ``render_truth_as_radials``: the same counts as hand counts, i.e. taken for the number of
+  radials (the model before the measurement model; shows what it corrects);
 * ``pattern_truth``: the generated patterns' radial counts (what the law drew).
 
     .venv/bin/python benchmarks/calibrate_photos.py [--n 48] [--size 500] [--level easy]
@@ -32,14 +37,28 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+import jax.numpy as jnp  # noqa: E402
 import jax.random as jr  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _util import write_results  # noqa: E402
 
-from glassfrac.calibrate import ChainTooShortWarning, calibrate, simulate_photos, write_manifest  # noqa: E402
+from glassfrac.calibrate import (  # noqa: E402
+    ChainTooShortWarning,
+    calibrate,
+    calibrate_observations,
+    read_manifest,
+    simulate_photos,
+    write_manifest,
+)
+from glassfrac.calibrate._model import expected_observed_count_jit, to_unconstrained  # noqa: E402
+from glassfrac.calibrate._pipeline import observation  # noqa: E402
 from glassfrac.calibrate._synthetic import TRUTH  # noqa: E402
+
+
+# What the patterns were generated with (pattern_params defaults for annealed glass and PMMA).
+GENERATOR = {"branch_prob": 0.02, "branch_decay": 2.0}
 
 
 def _check(run) -> dict:
@@ -57,6 +76,17 @@ def _check(run) -> dict:
     for name in ("branch_prob", "branch_decay", "ring_scale", "ring_growth", "ring_scatter"):
         p = par[name]
         out[name] = {"informed": p["informed"], "map": p["map"], "median": p["median"], "ci95": p["ci95"]}
+        if name in GENERATOR:
+            out[name]["generator"] = GENERATOR[name]
+    # The model's mean count at the true parameters against what was counted (the measurement
+    # model's check on this set: about 1 for the render's truth; the analysis's own error
+    # shows as the ratio for the photos).
+    u = to_unconstrained({**TRUTH, **GENERATOR})
+    mean = np.asarray(expected_observed_count_jit(jnp.asarray(u), run.data))[:len(run.observations)]
+    counted = np.array([o.n_radial for o in run.observations], dtype=float)
+    out["counted_over_model_at_truth"] = {"median": float(np.median(counted / mean)),
+                                          "mean": float(np.mean(counted / mean)),
+                                          "sum_ratio": float(counted.sum() / mean.sum())}
     out["n_observations"] = len(run.observations)
     out["skipped"] = [{"row": s.row, "reason": s.reason} for s in run.skipped]
     mc = run.calibration.record["diagnostics"]["mcmc"]
@@ -89,20 +119,32 @@ def main():
         write_manifest(rows, d / "photos.csv")
         fits = {}
         timings = {"render_s": render_s}
-        for label, column in (("render_truth", "n_radial_photo"), ("pattern_truth", "n_radial_pattern")):
+        for label, column in (("render_truth_as_radials", "n_radial_photo"),
+                              ("pattern_truth", "n_radial_pattern")):
             hand = [{**{k: v for k, v in r.items() if k != "photo"}, "radial_count": str(tr[column])}
                     for r, tr in zip(rows, truths)]
             write_manifest(hand, d / f"{label}.csv")
-        for label in ("photos", "render_truth", "pattern_truth"):
+        # The render's truth as photo measurements: what a perfect analysis would report.
+        photo_rows = read_manifest(d / "photos.csv").rows
+        render_obs = [observation(r, {"n_radial": tr["n_radial_photo"],
+                                      "count_radius_px": tr["count_radius_px"],
+                                      "crack_width_px": tr["crack_width_px"]})
+                      for r, tr in zip(photo_rows, truths)]
+        for label in ("photos", "render_truth", "render_truth_as_radials", "pattern_truth"):
             t = time.perf_counter()
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", ChainTooShortWarning)
-                run = calibrate(d / f"{label}.csv", seed=args.seed, walkers=args.walkers,
-                                steps=args.steps, cache_dir=None, progress=False)
+                if label == "render_truth":
+                    run = calibrate_observations(render_obs, seed=args.seed, walkers=args.walkers,
+                                                 steps=args.steps)
+                else:
+                    run = calibrate(d / f"{label}.csv", seed=args.seed, walkers=args.walkers,
+                                    steps=args.steps, cache_dir=None, progress=False)
             timings[f"{label}_s"] = time.perf_counter() - t
             fits[label] = _check(run)
             if label == "photos":
                 measured = {o.row: o.n_radial for o in run.observations}
+                analysis = {o.row: o.measurement for o in run.observations}
         # Row r of the manifest is photo r - 2.
         pairs = [(measured[i + 2], tr["n_radial_photo"], tr["n_radial_pattern"])
                  for i, tr in enumerate(truths) if i + 2 in measured]
@@ -115,7 +157,18 @@ def main():
             "exact_fraction": float(np.mean(m == photo_truth)),
             "within_10pct_fraction": float(np.mean(np.abs(m / photo_truth - 1) <= 0.10)),
             "render_truth_over_pattern_median": float(np.median(photo_truth / pattern_truth)),
+            "render_truth_over_pattern_mean": float(np.mean(photo_truth / pattern_truth)),
         }
+        # What the analysis reports for the measurement model, against the render's truth.
+        geo = [(analysis[i + 2].get("count_radius_px"), tr["count_radius_px"],
+                analysis[i + 2].get("crack_width_px"), tr["crack_width_px"])
+               for i, tr in enumerate(truths) if i + 2 in analysis]
+        geo = [g for g in geo if None not in g]
+        if geo:
+            a_r, t_r, a_w, t_w = (np.array(x, dtype=float) for x in zip(*geo))
+            counts["count_radius_over_render_median"] = float(np.median(a_r / t_r))
+            counts["crack_width_px_median"] = float(np.median(a_w))
+            counts["render_crack_width_px_median"] = float(np.median(t_w))
     figures = {
         "settings": {"n": args.n, "size_px": args.size, "level": args.level, "walkers": args.walkers,
                      "steps": args.steps, "seed": args.seed, "speeds_m_s": [1.0, 40.0],

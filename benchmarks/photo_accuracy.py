@@ -41,7 +41,10 @@ SEED0 = 7_450_000
 # every crossing is kept as truth_all_crossings and summarised as exact_all_crossings.
 # Rework 5 (side-lobe and weak-crest filters, counting 2.5 crushed-zone radii out) used seeds
 # 960000-960029 and 961000-961023 while developing; its figures come from SEED0 = 7450000 on,
-# never run before (the round-4 figures came from 7340000 on). Seeds 930000-930029 were the dev set of rework 4 (ridge-crest counting);
+# never run before (the round-4 figures came from 7340000 on). Round 5b (cracks drawn at the
+# level's width instead of about twice it, slanted radial openings, tracks joined across a
+# ring, the dev set 962000-962059) was measured on the same held-out seeds, which were not
+# used to choose any setting. Seeds 930000-930029 were the dev set of rework 4 (ridge-crest counting);
 # 920000-920029 were used in rework 3 (dev set), 900000-900039 while
 # reworking the counting (rework 2); earlier
 # development used 0-99, 1000-1099 and 5000-5099.

@@ -23,7 +23,8 @@ from ._extract import ExtractionResult, extract
 from ._file import Calibration, make_record, summarise
 from ._fit import MapResult, Posterior, fit_map, sample_posterior
 from ._manifest import Manifest, ManifestRow, SkippedRow, read_manifest
-from ._model import Observation, ObservationData, build_data, natural_values, pointwise_jit
+from ._model import (Observation, ObservationData, build_data, expected_observed_count_jit,
+                     natural_values, pointwise_jit)
 
 __all__ = ["CalibrationRun", "calibrate", "calibrate_observations", "observations_from_rows",
            "observation"]
@@ -58,6 +59,7 @@ def observation(row: ManifestRow, measurement: dict[str, Any] | None = None,
         step=float(base.step), ring_r0=float(base.ring_radius),
         reach=0.5 * min(row.pane_size), n_radial=row.radial_count, n_rings=row.ring_count,
         photo=None if row.photo is None else str(row.photo), photo_sha256=sha256,
+        curviness=float(base.curviness), jaggedness=float(base.jaggedness),
     )
     if measurement is not None and row.radial_count is None:
         obs.measurement = measurement
@@ -67,6 +69,10 @@ def observation(row: ManifestRow, measurement: dict[str, Any] | None = None,
         scale = row.pixel_scale
         if scale is None and measurement.get("px_per_mm"):
             scale = 1e-3 / float(measurement["px_per_mm"])
+        # A photo count is modelled as what the photo shows at the analysis's counting
+        # radius (branching and crowding; see glassfrac.calibrate._model), which needs the
+        # scale to put that radius in generator steps.
+        obs.pixel_scale = float(scale) if scale else None
         if scale:
             crushed = float(measurement.get("crushed_zone_radius_px") or 0.0)
             obs.crossings = [(float(r) * scale, float(c)) for r, c in measurement.get("crossings") or []
@@ -94,15 +100,20 @@ def observations_from_rows(rows: list[ManifestRow], extraction: ExtractionResult
 def _residuals(observations: list[Observation], data: ObservationData, map_u) -> list[dict]:
     th = {k: float(v) for k, v in natural_values(map_u).items()}
     parts = {k: np.asarray(v) for k, v in pointwise_jit(jnp.asarray(map_u), data).items()}
+    # The mean of what was counted: n-bar for hand counts, the visible lines for photo counts.
+    observed = np.asarray(expected_observed_count_jit(jnp.asarray(map_u), data))
+    photo_model = np.asarray(data.count_branch_mask) + np.asarray(data.crowd_mask) > 0
     out = []
     for i, o in enumerate(observations):
         vs = float(data.v_star[i])
-        mean = th["k"] * vs ** th["beta"]
+        law = th["k"] * vs ** th["beta"]
+        mean = float(observed[i])
         sd = math.sqrt(mean + mean**2 / th["dispersion"])
         rec = {
             "row": o.row, "label": o.label, "photo": o.photo, "material": o.material_name,
             "thickness_m": o.thickness, "speed_m_s": o.speed, "speed_sigma_m_s": o.speed_sigma,
-            "v_star": vs, "n_radial": o.n_radial, "n_radial_pred": mean,
+            "v_star": vs, "n_radial": o.n_radial, "n_radial_pred": mean, "n_radial_law": law,
+            "count_model": "photo" if photo_model[i] else "radials",
             "pearson_residual": None if o.n_radial is None else (o.n_radial - mean) / sd,
             "n_rings": o.n_rings, "ring_radii_m": o.ring_radii, "crossings": o.crossings,
             "step_m": o.step, "ring_r0_m": o.ring_r0,

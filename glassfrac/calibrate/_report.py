@@ -2,9 +2,11 @@
 
 :func:`write_report` writes into a folder: ``corner.png`` (pairwise posterior of the parameters
 the data inform), ``counts_vs_vstar.png`` (radial counts against V* with the posterior median
-law, its 95% credible band and the 90% posterior-predictive band), ``branching.png`` (observed
-crossing profiles against the fitted branching growth), ``overlays/`` (each photo with its
-extracted centre, crossing circles and rings), ``residuals.csv`` and ``index.md`` linking them.
+law, its 95% credible band and the 90% posterior-predictive band; photo counts, which count
+visible lines rather than radials, also get their measurement model's mean at the MAP),
+``branching.png`` (observed crossing profiles against the fitted branching growth),
+``overlays/`` (each photo with its extracted centre, crossing circles and rings),
+``residuals.csv`` and ``index.md`` linking them.
 """
 
 from __future__ import annotations
@@ -85,6 +87,11 @@ def _counts(cal, observations, path: Path):
         for m in sorted(set(mats)):
             sel = np.array([x == m for x in mats])
             ax.plot(vs[sel], n[sel], "o", ms=4, label=m)
+        # Photo counts are visible lines (branching and crowding): their model means at the MAP.
+        photo = [o for o in observations if o["n_radial"] is not None and o.get("count_model") == "photo"]
+        if photo:
+            ax.plot([o["v_star"] for o in photo], [o["n_radial_pred"] for o in photo], "x", ms=4,
+                    color="0.2", label="photo counts: expected visible lines (MAP)")
         ax.set_xscale("log")
         ax.set_yscale("log")
     ax.set_xlabel("V* = (E h / Gamma)^(2/3) V / c")

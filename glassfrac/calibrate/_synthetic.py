@@ -86,8 +86,9 @@ def simulate_photos(n: int, outdir: str | Path, *, key, truth: dict[str, float] 
     speed, so the manifest states the exact speed (no ``speed_sigma``). Photos are ``size_px``
     square JPEGs of the given :data:`~glassfrac.photo.synth.LEVELS` level; ``px_per_mm`` comes
     from the render, so crossing and ring radii convert to metres. ``truths`` holds the
-    pattern's radial count, the render's truth (crossings just outside the crushed zone, rings,
-    centre) and the parameters, so a recovery check can compare the analysis with them. All
+    pattern's radial count, the render's truth (crossings just outside the crushed zone at
+    ``count_radius_px``, the mean drawn width ``crack_width_px`` of the radial and branch
+    cracks, rings, centre) and the parameters, so a recovery check can compare the analysis with them. All
     patterns share one generator capacity, so the generator compiles once.
     """
     import cv2
@@ -130,6 +131,8 @@ def simulate_photos(n: int, outdir: str | Path, *, key, truth: dict[str, float] 
         truths.append({
             "photo": name, "material": names[i], "thickness_m": float(h[i]), "speed_m_s": float(v[i]),
             "n_radial_pattern": int(p.n_radial), "n_radial_photo": int(t["n_radial"]),
+            "count_radius_px": float(t["count_radius_px"]),
+            "crack_width_px": float(np.mean(t["widths_px"])),
             "n_rings": int(t["n_rings"]), "center_xy": [float(c) for c in t["center_xy"]],
             "px_per_m": float(t["px_per_m"]), "truth": dict(truth),
         })

@@ -27,7 +27,9 @@ class Measurement:
     """What :func:`analyze` measured; lengths in photo pixels (x right, y down).
 
     ``crossings`` is the crossing profile n(r) as ``[radius_px, count]`` pairs;
-    ``count_radius_px`` the radius the radial count belongs to (just outside the crushed
+    ``crack_width_px`` the median width of the cracks (twice the distance from their centre
+    lines to the edge of the crack map); ``count_radius_px`` the radius the radial count
+    belongs to (just outside the crushed
     zone). Tempered-glass results (``fragments``, ``dicing``) are present when asked for. ``debug`` holds the
     working-resolution maps for the overlay and is not part of :meth:`to_dict`.
     """
@@ -45,6 +47,7 @@ class Measurement:
     crossings: list[tuple[float, int]] = dataclasses.field(default_factory=list)
     crushed_zone_radius_px: float | None = None
     count_radius_px: float | None = None
+    crack_width_px: float | None = None
     warnings: list[str] = dataclasses.field(default_factory=list)
     image_size: tuple[int, int] | None = None
     working_scale: float | None = None
@@ -70,6 +73,7 @@ class Measurement:
             "crossings": [[round(float(r), 1), int(n)] for r, n in self.crossings],
             "crushed_zone_radius_px": None if self.crushed_zone_radius_px is None else round(self.crushed_zone_radius_px, 1),
             "count_radius_px": None if self.count_radius_px is None else round(self.count_radius_px, 1),
+            "crack_width_px": None if self.crack_width_px is None else round(self.crack_width_px, 2),
         "warnings": list(self.warnings),
             "image_size": None if self.image_size is None else list(self.image_size),
             "working_scale": self.working_scale,
@@ -162,10 +166,8 @@ def analyze(
     m.warnings += counts.warnings
     m.crushed_zone_radius_px = counts.crushed_radius / scale
     m.crossings = [(r / scale, n) for r, n in counts.profile]
-    # Each track is read on the inner half of the counting annulus: its middle is the radius
-    # the count belongs to (a count of cracks depends on the radius, as they branch).
-    r_in, r_out = counts.count_radii
-    m.count_radius_px = float(r_in + 0.25 * (r_out - r_in)) / scale
+    m.count_radius_px = float(counts.count_radius) / scale
+    m.crack_width_px = _crack_width(cm) / scale
     if center is None and m.center_support is not None and m.center_support < 0.22:
         m.reason = (
             f"the crack pieces do not converge on one point (only {100 * m.center_support:.0f}% "
@@ -213,6 +215,16 @@ def analyze(
             "centre: check it on the overlay, or give --center"
         )
     return _done(m, t0)
+
+
+def _crack_width(cm) -> float:
+    """Median crack width [working px]: twice the distance from the skeleton to the edge of
+    the crack mask (what decides how close two cracks can come and still be told apart)."""
+    import cv2
+
+    dist = cv2.distanceTransform(cm.mask.astype(np.uint8), cv2.DIST_L2, 3)
+    on = dist[cm.skeleton]
+    return float(max(1.0, 2.0 * np.median(on) - 1.0)) if on.size else 1.0
 
 
 def _widest_visible_gap(counts, center, shape) -> float:

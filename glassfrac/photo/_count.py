@@ -45,6 +45,14 @@ CREST_HEIGHT = 0.7
 # photos, 95 % of the crests on true crossings were above 0.33 x the median, while half of
 # the others were below 0.2 x.
 PEAK_REL = 0.25
+# Pieces of one crack track broken for up to LINK_GAP of the annulus's width, whose ends line
+# up within LINK_PX [px of arc], are joined (a ring crossing the radial hides its crest).
+LINK_GAP = 0.4
+# Crests closer than CREST_SEP [px of arc] are one crack seen by two filter scales; a crest may
+# drift by CREST_DRIFT [px of arc] from one circle to the next and stay one track.
+CREST_SEP = 3.0
+CREST_DRIFT = 1.0
+LINK_PX = 4.0
 # A crest within LOBE_PX [px of arc] of one LOBE_RATIO times stronger is the ridge filter's
 # side lobe of that crack (most false crests sat 4 to 10 px from a true one).
 LOBE_PX = 10.0
@@ -67,6 +75,7 @@ class Counts:
     ring_mask: np.ndarray
     crossing_points: list[np.ndarray]
     warnings: list[str]
+    count_radius: float = 0.0
 
 
 def _circle(cx, cy, r, shape):
@@ -167,7 +176,8 @@ def count_cracks(
     # A crack broken by a gap along its length (real cracks are broken lines) is one track.
     gap = max(3, int(round(0.15 * (hi_c - lo_c)))) | 1
     band = cv2.morphologyEx(band, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_RECT, (gap, 1)))
-    tracks, angles = _tracks(band, 0.5)
+    link_rows = LINK_PX * n_theta / (2 * math.pi * max(0.5 * (r_in + r_out), 1.0))
+    tracks, angles = _tracks(band, 0.5, LINK_GAP, link_rows)
     if ridge is not None and ridge_floor is not None:
         # The crests refine a count that the crack map itself must support: without two
         # skeleton tracks through the annulus there is no star (a soft scene edge raises
@@ -177,8 +187,8 @@ def count_cracks(
         n_skel, _ = _tracks(skel, 0.5)
         if n_skel < 2:
             tracks, angles = n_skel, angles[:n_skel]
-    n_lo, _ = _tracks(band, 0.75)
-    n_hi, _ = _tracks(band, 0.3)
+    n_lo, _ = _tracks(band, 0.75, LINK_GAP, link_rows)
+    n_hi, _ = _tracks(band, 0.3, LINK_GAP, link_rows)
     scale_up = 1.0 / max(valid, 1e-6)
     if valid < 0.97:
         warnings.append(
@@ -188,6 +198,9 @@ def count_cracks(
     n_radial = int(math.floor(tracks * scale_up + 0.5))
     interval = (min(int(math.floor(n_lo * scale_up)), n_radial),
                 max(int(math.ceil(n_hi * scale_up)), n_radial))
+    # Each track is read on the inner half of the annulus: its middle is the radius the count
+    # belongs to (a count of cracks depends on the radius, as they branch).
+    count_radius = r_in + 0.25 * (r_out - r_in)
     count_radii = np.array([r_in, r_out])
     counts_arr = np.array([tracks, tracks], float)
     points = [np.c_[cx + r * np.cos(angles), cy + r * np.sin(angles)] for r in (r_in, r_out)]
@@ -207,7 +220,7 @@ def count_cracks(
     ring_radii = _rings(ring_d, cx, cy, crushed_radius, r_far)
     return Counts(
         crushed_radius, count_radii, counts_arr, n_radial, interval, profile, ring_radii,
-        valid, radial, ring, points, warnings,
+        valid, radial, ring, points, warnings, count_radius,
     )
 
 
@@ -241,6 +254,23 @@ def _radial_polar(crack: np.ndarray, center, r_max: float):
     return cv2.morphologyEx(pol.astype(np.uint8), cv2.MORPH_OPEN, se) > 0, ins
 
 
+def _radial_opening(pol: np.ndarray, length: int = 5, max_slope: int = 2) -> np.ndarray:
+    """Grey opening of a polar image (rows: angle, columns: radius) by short segments that run
+    along the radius or slant by up to ``max_slope`` rows over their ``length`` columns (the
+    largest of the openings): what runs outwards stays, even a thin crack at an angle to the
+    radius (a straight segment along the radius would cut it), while rings and specks go."""
+    import cv2
+
+    best = None
+    for slope in range(-max_slope, max_slope + 1):
+        k = np.zeros((2 * abs(slope) + 1, length), np.uint8)
+        for j in range(length):
+            k[abs(slope) + int(round(slope * (j - (length - 1) / 2) / ((length - 1) / 2))), j] = 1
+        out = cv2.morphologyEx(pol, cv2.MORPH_OPEN, k)
+        best = out if best is None else np.maximum(best, out)
+    return best
+
+
 def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor) -> np.ndarray:
     """Where the ridge crests cross each circle of the annulus: a (n_theta, radius) mask of
     the peaks of the ridge strength along each circle, sampled bilinearly (a thin crack that
@@ -257,16 +287,16 @@ def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor) -> np.ndarray:
     my = (np.float32(center[1]) + np.sin(t)[:, None] * r[None]).astype(np.float32)
     pol = cv2.remap(ridge.astype(np.float32), mx, my, cv2.INTER_LINEAR,
                     borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-    pol = cv2.morphologyEx(pol, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_RECT, (5, 1)))
+    pol = _radial_opening(pol)
     band = np.zeros((n_theta, hi_c - lo_c + 1), np.uint8)
     pad = n_theta // 8
     for j, c in enumerate(range(lo_c, hi_c + 1)):
         prof = pol[:, min(c, n_r - 1)]
         rows_per_px = n_theta / (2 * math.pi * max(c, 1))
-        # Crests closer than ~1.5 crack widths (3 px) are one crack seen by two filter scales.
+        # Crests closer than CREST_SEP are one crack seen by two filter scales.
         ext = np.r_[prof[-pad:], prof, prof[:pad]]
         pk, pr = find_peaks(ext, height=CREST_HEIGHT * floor, prominence=0.5 * floor,
-                            distance=max(1, int(round(3 * rows_per_px))))
+                            distance=max(1, int(round(CREST_SEP * rows_per_px))))
         hts = pr["peak_heights"]
         strong = hts >= 2.0 * floor
         if strong.any():
@@ -280,11 +310,12 @@ def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor) -> np.ndarray:
         band[pk, j] = 1
     # Let a crest drift by about a pixel of arc from one circle to the next (a curved crack, a
     # centre a pixel off) and stay one track.
-    k = max(1, int(round(n_theta / (2 * math.pi * max(lo_c, 1)))))
+    k = max(1, int(round(CREST_DRIFT * n_theta / (2 * math.pi * max(lo_c, 1)))))
     return cv2.dilate(band, np.ones((2 * k + 1, 1), np.uint8))
 
 
-def _tracks(band: np.ndarray, min_extent: float) -> tuple[int, np.ndarray]:
+def _tracks(band: np.ndarray, min_extent: float, link_gap: float = 0.0, link_rows: float = 0.0
+            ) -> tuple[int, np.ndarray]:
     """Cracks through a polar band (rows: angle, columns: radius): the connected pieces that
     run across at least ``min_extent`` of its width, each counted by its crossings at its
     inner end, so that a crack that forks inside the band (two crossings that merge when
@@ -319,6 +350,37 @@ def _tracks(band: np.ndarray, min_extent: float) -> tuple[int, np.ndarray]:
     cmax = np.full(n, -1, np.int64)
     np.minimum.at(cmin, ids, cols[on])
     np.maximum.at(cmax, ids, cols[on])
+    if link_gap > 0:
+        # A crack broken for a stretch (where a ring crosses it, the ring's crest runs along
+        # the circle and hides the radial's) is one track: pieces that line up, one ending
+        # where the next begins, are joined.
+        rows_all = np.broadcast_to(np.arange(n_theta)[:, None], lab.shape)[on]
+        cols_on = cols[on]
+        pieces = [c for c in range(1, n) if root[c] == c]
+        ends = {}
+        for c in pieces:
+            sel = ids == c
+            r_c, k_c = rows_all[sel], cols_on[sel]
+            ends[c] = (float(np.mean(r_c[k_c == cmin[c]])), float(np.mean(r_c[k_c == cmax[c]])))
+        max_gap = link_gap * width
+        for a in pieces:
+            for b in pieces:
+                gap_ab = cmin[b] - cmax[a]
+                if a == b or not (0 < gap_ab <= max_gap):
+                    continue
+                d = abs((ends[b][0] - ends[a][1] + n_theta / 2) % n_theta - n_theta / 2)
+                if d <= link_rows:
+                    ra, rb = find(a), find(b)
+                    if ra != rb:
+                        parent[ra] = rb
+        root = np.array([find(i) for i in range(n)])
+        lab = root[labels]
+        on = lab > 0
+        ids = lab[on]
+        cmin = np.full(n, width, np.int64)
+        cmax = np.full(n, -1, np.int64)
+        np.minimum.at(cmin, ids, cols[on])
+        np.maximum.at(cmax, ids, cols[on])
     long = np.nonzero((cmax - cmin + 1) >= min_extent * width)[0]
     long = long[long > 0]
     total, angles = 0, []

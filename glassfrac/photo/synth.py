@@ -3,7 +3,9 @@
 :func:`render_photo` lays a :class:`~glassfrac.pattern.CrackPattern` over a scene seen through
 the glass (scikit-image's sample photographs, gradients, blurred scenes) and adds what real
 photos of broken windows have: cracks lighter and darker than the scene (both in one photo,
-flipping along a crack), widths and contrasts that vary, glints, a whitened crushed zone full of
+flipping along a crack), widths (the level's range, as drawn: OpenCV's anti-aliased
+thickness t draws about 2 t - 0.6 px, so the thickness is chosen by the drawn width) and
+contrasts that vary, glints, a whitened crushed zone full of
 fine cracks at the impact, small flakes, uneven light and vignetting, a perspective tilt (rings
 become ellipses), text, boxes and watermarks stamped on the image, blur, sensor noise and JPEG
 compression. :data:`LEVELS` goes from ``"easy"`` to ``"extreme"``. The truth is measured on
@@ -236,10 +238,13 @@ def render_photo(
         if crack.kind == "concentric":
             width *= 0.8
         amp = rng.uniform(0.6, 1.0)
-        if width < 1.0:
-            amp *= width
-        thick = max(1, int(round(width)))
-        widths[index] = _stroke_width(thick) * (amp if width < 1.0 else 1.0)
+        # The OpenCV thickness whose drawn line is closest to the width asked for (thickness
+        # t draws about 2 t - 0.6 px, not t); a line thinner than the thinnest drawable one
+        # is drawn fainter instead.
+        thick = min(range(1, 16), key=lambda t: abs(_stroke_width(t) - width))
+        if width < _stroke_width(1):
+            amp *= width / _stroke_width(1)
+        widths[index] = _stroke_width(thick) * min(1.0, width / _stroke_width(1))
         # Cracks mostly look light against dark scenes and dark against light ones.
         def lit(p):
             x, y = np.clip(np.round(p).astype(int), 0, [w - 1, h - 1])

@@ -1,0 +1,237 @@
+"""The photo measurement model of the calibration likelihood: what a photo's radial count is
+(visible lines on the analysis's counting circle: branching, then crowding), its closed-form
+limits, and a check against the generator and the renderer directly."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import jax.random as jr
+import numpy as np
+import pytest
+
+from glassfrac import GlassfracError, get_material
+from glassfrac.calibrate import Observation, build_data, log_posterior, read_manifest
+from glassfrac.calibrate._model import (
+    PARAMETER_NAMES,
+    expected_branch_growth,
+    expected_observed_count_jit,
+    lateral_sd_steps,
+    merge_probability,
+    merge_probability_table,
+    pointwise,
+    to_unconstrained,
+    visible_count,
+)
+from glassfrac.calibrate._pipeline import observation
+from glassfrac.physics import count_log_pmf
+
+GLASS = get_material("soda-lime")
+STEP = 0.0236
+
+
+def _obs(i, n, *, measurement=None, scale=None, speed=10.0, speed_sigma=0.0, step=STEP):
+    return Observation(row=i + 2, label=f"o{i}", material=GLASS, material_name="soda-lime",
+                       thickness=4e-3, speed=speed, speed_sigma=speed_sigma, step=step,
+                       ring_r0=0.03, reach=0.5, n_radial=n, measurement=measurement,
+                       pixel_scale=scale)
+
+
+def _triangular_cdf(t):
+    """CDF of U - U', U, U' ~ U(-1/4, 1/4): the gap of the generator's jittered even spacing,
+    in spacings, minus 1 (derived: 2 (t + 1/2)^2 below 0, 1 - 2 (1/2 - t)^2 above)."""
+    t = np.asarray(t, dtype=float)
+    return np.where(t < -0.5, 0.0, np.where(t < 0, 2 * (t + 0.5) ** 2,
+                                           np.where(t < 0.5, 1 - 2 * (0.5 - t) ** 2, 1.0)))
+
+
+def test_merge_table_limits_and_closed_forms():
+    xs, ss, table = merge_probability_table()
+    assert ss[0] == 0.0 and xs[0] == 0.0
+    # No sideways noise: the exact triangular form (a table by simulation, 128k gaps).
+    np.testing.assert_allclose(table[:, 0], _triangular_cdf(xs - 1.0), atol=0.005)
+    assert np.all(table[xs < 0.5, 0] == 0.0)
+    # Heavy noise: independent uniform angles, P = 1 - exp(-x).
+    np.testing.assert_allclose(table[:, -1], 1 - np.exp(-xs), atol=0.03)
+    # No merging at zero distance; more merging at larger distance.
+    assert np.all(table[0] == 0.0)
+    assert np.all(np.diff(table, axis=0) >= 0)
+    # The JAX lookup reproduces the table at its nodes and interpolates between them.
+    got = np.asarray(merge_probability(jnp.asarray(xs[::20]), jnp.full(xs[::20].shape, ss[5])))
+    np.testing.assert_allclose(got, table[::20, 5], atol=1e-12)
+    mid = float(merge_probability(0.5 * (xs[30] + xs[31]), 0.5 * (ss[3] + ss[4])))
+    assert mid == pytest.approx(table[30:32, 3:5].mean(), abs=1e-12)
+    # It is the same table on every call (fixed seed).
+    assert merge_probability_table() is merge_probability_table()
+
+
+def test_visible_count_limits():
+    m = jnp.asarray([1.0, 3.0, 12.0, 40.0])
+    # delta -> 0: every crossing is a line.
+    np.testing.assert_allclose(np.asarray(visible_count(m, 0.0, 0.0)), np.asarray(m), rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(visible_count(m, 1e-9, 0.3 / 40)), np.asarray(m), rtol=1e-6)
+    # Jittered even spacing: nothing merges while delta < half the spacing C / m.
+    np.testing.assert_allclose(np.asarray(visible_count(m, 0.4 / m, 0.0)), np.asarray(m), rtol=1e-12)
+    # Crowding: fewer lines, never fewer than one; far fewer than m when delta > spacing.
+    v = np.asarray(visible_count(40.0, jnp.asarray([0.01, 0.02, 0.05, 1.0]), 0.005))
+    assert np.all(np.diff(v) < 0) and v[-1] == pytest.approx(1.0, abs=1e-6) and v[0] < 40
+    # Independent uniform angles would merge far more than the generator's stars.
+    x = 0.8
+    lattice = float(visible_count(30.0, x / 30.0, 0.0))
+    assert lattice == pytest.approx(30 * (1 - _triangular_cdf(x - 1.0)), rel=0.01)
+    assert lattice > 30 * math.exp(-x) * 1.5
+    # Differentiable in m.
+    g = jax.grad(lambda mm: visible_count(mm, 0.02, 0.01))(30.0)
+    assert np.isfinite(float(g))
+
+
+def test_lateral_sd_of_the_walk():
+    # Before the first point: only that point's jitter, growing with f (the impact has none).
+    assert lateral_sd_steps(0.0, 0.05, 0.15) == 0.0
+    assert lateral_sd_steps(1.0, 0.0, 0.15) == pytest.approx(0.15)
+    assert lateral_sd_steps(0.5, 0.0, 0.15) == pytest.approx(0.075)
+    # At point k: c^2 k (k + 1) (2k + 1) / 6 + jaggedness^2.
+    assert lateral_sd_steps(3.0, 0.05, 0.15) == pytest.approx(math.sqrt(0.05**2 * 14 + 0.15**2))
+    with pytest.raises(GlassfracError, match="counting radius"):
+        lateral_sd_steps(-1.0, 0.05, 0.15)
+    # Against a simulation of the walk.
+    rng = np.random.default_rng(0)
+    c, j, rho = 0.05, 0.15, 2.4
+    turns = c * np.cumsum(rng.standard_normal((200000, 4)), axis=1)
+    lat = np.cumsum(np.sin(turns), axis=1) + j * rng.standard_normal((200000, 4))
+    lat = np.concatenate([np.zeros((200000, 1)), lat], axis=1)  # point 0: the impact
+    k, f = int(rho), rho - int(rho)
+    at = (1 - f) * lat[:, k] + f * lat[:, k + 1]
+    assert lateral_sd_steps(rho, c, j) == pytest.approx(at.std(), rel=0.01)
+
+
+def test_no_branching_no_crowding_gives_nbar_and_hand_counts_unchanged():
+    meas = {"n_radial": 14, "count_radius_px": 25.0, "crack_width_px": 2.0}
+    obs = [
+        _obs(0, 14, measurement=meas, scale=0.05 / 25.0),  # photo, scale known
+        _obs(1, 14, measurement={**meas, "crack_width_px": None}),  # no width, no scale
+        _obs(2, 14, measurement={k: v for k, v in meas.items() if k != "count_radius_px"}),
+        _obs(3, 14),  # hand count
+    ]
+    data = build_data(obs)
+    assert np.asarray(data.count_branch_mask)[:4].tolist() == [1, 0, 0, 0]
+    assert np.asarray(data.crowd_mask)[:4].tolist() == [1, 0, 0, 0]
+    vs = np.asarray(data.v_star)[:4]
+    # A tiny branching probability: G = 1; with width 0 and no noise: no crowding either.
+    u = jnp.asarray(to_unconstrained({"k": 2.1, "beta": 0.45, "branch_prob": 1e-12}))
+    nbar = 2.1 * vs**0.45
+    got = np.asarray(expected_observed_count_jit(u, data))[:4]
+    np.testing.assert_allclose(got[1:], nbar[1:], rtol=1e-12)
+    assert got[0] < nbar[0]  # crowding at 25 px
+    flat = build_data([_obs(0, 14, measurement={**meas, "crack_width_px": 0.0})])
+    # delta = 1 px on a 25 px circle, no scale (so no sideways noise): the jittered even
+    # spacing (157 px / 22 crossings) never comes within half a spacing: no merging.
+    assert float(flat.crowd_mask[0]) == 1.0 and float(flat.crowd_sigma[0]) == 0.0
+    assert float(expected_observed_count_jit(u, flat)[0]) == pytest.approx(nbar[0], rel=1e-12)
+    # With branching: G is the branching table at ceil(rho) - 1 (rho = 2 steps here: one chance).
+    u2 = jnp.asarray(to_unconstrained({"k": 2.1, "beta": 0.45, "branch_prob": 0.3}))
+    g = float(np.asarray(expected_branch_growth(0.3, 2.0))[1])
+    two = build_data([_obs(0, 14, measurement={**meas, "crack_width_px": 0.0},
+                           scale=2 * STEP / 25.0 * (1 - 1e-9))])
+    assert int(two.count_index[0]) == 1
+    want = float(visible_count(nbar[0] * g, float(two.crowd_delta[0]), float(two.crowd_sigma[0])))
+    assert float(expected_observed_count_jit(u2, two)[0]) == pytest.approx(want, rel=1e-12)
+    assert g == pytest.approx(1.3)
+    # The hand count's term is the plain negative binomial around k V*^beta.
+    lp = np.asarray(pointwise(u, data)["radial"])
+    want = float(count_log_pmf(14, nbar[3], float(np.exp(to_unconstrained({})[2]))))
+    assert lp[3] == pytest.approx(want, abs=1e-9)
+
+
+def test_photo_counts_gradient_and_informs():
+    rng = np.random.default_rng(2)
+    obs = []
+    for i in range(12):
+        n = int(rng.integers(3, 40))
+        meas = {"n_radial": n, "count_radius_px": float(rng.uniform(12, 30)),
+                "crack_width_px": float(rng.uniform(1, 3))}
+        obs.append(_obs(i, n, measurement=meas, scale=float(rng.uniform(1e-3, 3e-3)),
+                        speed=float(rng.uniform(2, 30)), speed_sigma=0.5))
+    data = build_data(obs)
+    informed = data.informs()
+    assert informed["branch_prob"] and informed["branch_decay"] and informed["k"]
+    no_scale = build_data([_obs(0, 5, measurement={"n_radial": 5, "count_radius_px": 20.0,
+                                                   "crack_width_px": 2.0})])
+    assert not no_scale.informs()["branch_prob"]
+    u = jnp.asarray(to_unconstrained({"k": 2.0, "beta": 0.5, "branch_prob": 0.1}))
+    vg = jax.jit(jax.value_and_grad(log_posterior))
+    v, g = vg(u, data)
+    assert np.isfinite(float(v)) and np.all(np.isfinite(np.asarray(g)))
+    eps = 1e-5
+    for i in range(5):  # k, beta, dispersion, branch_prob, branch_decay
+        e = jnp.zeros_like(u).at[i].set(eps)
+        fd = (vg(u + e, data)[0] - vg(u - e, data)[0]) / (2 * eps)
+        assert float(g[i]) == pytest.approx(float(fd), rel=1e-4, abs=1e-6), PARAMETER_NAMES[i]
+
+
+@pytest.mark.parametrize("bad", [{"count_radius_px": -3.0}, {"count_radius_px": "x"},
+                                 {"crack_width_px": float("nan")}])
+def test_bad_measurements(bad):
+    meas = {"n_radial": 5, "count_radius_px": 20.0, "crack_width_px": 2.0, **bad}
+    with pytest.raises(GlassfracError, match="row 2 .*photo measurement"):
+        build_data([_obs(0, 5, measurement=meas, scale=1e-3)])
+
+
+def test_pipeline_observation_carries_the_scale(tmp_path):
+    path = tmp_path / "m.csv"
+    path.write_text("photo,material,thickness,speed,px_per_mm\n"
+                    "a.jpg,soda-lime,4 mm,10 m/s,0.5\nb.jpg,soda-lime,4 mm,10 m/s,\n")
+    (tmp_path / "a.jpg").write_bytes(b"x")
+    (tmp_path / "b.jpg").write_bytes(b"x")
+    rows = read_manifest(path).rows
+    meas = {"n_radial": 9, "count_radius_px": 20.0, "crack_width_px": 2.0, "crossings": []}
+    with_scale = observation(rows[0], meas)
+    assert with_scale.pixel_scale == pytest.approx(2e-3)
+    assert with_scale.jaggedness == 0.15 and with_scale.curviness == 0.05
+    no_scale = observation(rows[1], meas)
+    assert no_scale.pixel_scale is None
+    data = build_data([with_scale, no_scale])
+    assert np.asarray(data.count_branch_mask)[:2].tolist() == [1, 0]
+    assert np.asarray(data.crowd_mask)[:2].tolist() == [1, 1]
+
+
+def test_model_matches_generator_and_renderer():
+    """Mean visible crossings of rendered photos (truth_crossings at the render's counting
+    radius) against the model's expected count, for sparse and crowded stars, two steps.
+
+    Checked once at 40 photos per case (benchmark-sized, 300 and 500 px, 3 to 45 radials):
+    the model was within 3% of the rendered mean everywhere, where independent uniform angles
+    are 15-30% low and no crowding up to 2.3x high at 45 radials. Here 10 photos per case,
+    so the tolerance is 10%."""
+    from glassfrac.params import pattern_params
+    from glassfrac.pattern import generate, rectangle
+    from glassfrac.pattern._generate import Capacity
+    from glassfrac.photo.synth import render_photo, truth_crossings
+
+    outline = rectangle(1.0, 1.0)
+    cases = [(6, 4e-3), (20, 4e-3), (40, 4e-3), (20, 10e-3)]
+    plist = [pattern_params(GLASS, h, 10.0, n_radial=n) for n, h in cases]
+    cap = Capacity.for_params(plist[0], outline)
+    for p in plist[1:]:
+        cap = cap.union(Capacity.for_params(p, outline))
+    reps = 10
+    for ci, ((n, h), p) in enumerate(zip(cases, plist)):
+        seen, model, bare = [], [], []
+        for rep in range(reps):
+            pattern = generate(p, key=jr.key(100 * ci + rep), outline=outline, capacity=cap)
+            _, t = render_photo(pattern, seed=rep, level="easy", size=(300, 300))
+            r = t["count_radius_px"]
+            seen.append(truth_crossings(t, r))
+            meas = {"n_radial": seen[-1], "count_radius_px": r,
+                    "crack_width_px": float(np.mean(t["widths_px"]))}
+            o = _obs(0, seen[-1], measurement=meas, scale=1.0 / t["px_per_m"], step=float(p.step))
+            d = build_data([o])
+            g = float(np.asarray(expected_branch_growth(float(p.branch_prob), 2.0))[int(d.count_index[0])])
+            model.append(float(visible_count(n * g, float(d.crowd_delta[0]), float(d.crowd_sigma[0]))))
+            bare.append(n * g)
+        got, want = np.mean(seen), np.mean(model)
+        assert got == pytest.approx(want, rel=0.10), (n, h, got, want)
+        if n >= 20:  # crowding matters there, and the model tells it from no crowding
+            assert abs(got - want) < 0.5 * abs(np.mean(bare) - got), (n, h, got, want)
