@@ -159,7 +159,7 @@ def analyze(
         wc = (cx * scale, cy * scale)
     m.center_xy = (wc[0] / scale, wc[1] / scale)
     counts = count_cracks(cm.skeleton, cm.mask, cm.ux, cm.uy, cm.texture, wc,
-                          ridge=cm.ridge, ridge_floor=cm.threshold[1])
+                          ridge=cm.ridge_fine, ridge_floor=cm.threshold[1])
     if keep_debug:
         m.debug["counts"] = counts
         m.debug["center"] = wc

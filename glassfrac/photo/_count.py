@@ -6,14 +6,18 @@ outwards (radial and branch cracks) and drops rings, scene edges across the rays
 without relying on crack directions (unreliable where wide cracks crowd near the impact).
 Inside the crushed zone the radials cannot be told apart, so its edge is where the long
 radial tracks begin. The radial count is the number of tracks through an annulus a little
-outside it. There the continuous ridge strength (not the skeleton) is read along each circle
-with bilinear samples, after a grey opening along the radius, and each circle's crests (peaks
-of that angular profile above a noise-set floor, at least 3 px of arc apart) mark where a
-crack crosses it: two crowded cracks whose masks and skeletons merge keep two crests, and a
-thin crack that rounded skeleton samples step over still raises the profile. Then gaps along
-a crack are closed (real cracks are broken lines), a track must cross
-half the annulus (specks and flakes do not), and each track counts by its crossings on its
-inner half, so a crack that forks inside the annulus counts once while two that touch count
+outside it, 2.5 crushed-zone radii out. There the continuous ridge strength at the fine
+scales (not the skeleton) is read along each circle with bilinear samples, after a grey
+opening by short segments along the radius or slanted from it (a thin crack at an angle to the
+radius survives), and each circle's crests mark where a crack crosses it (peaks of that
+angular profile above a noise-set floor, apart by a few px of arc, not much weaker than the
+circle's strong crests, and not a side lobe beside a much stronger crest): two crowded
+cracks whose masks and skeletons merge keep two crests, and a thin crack that rounded
+skeleton samples step over still raises the profile. Then gaps along a crack are closed
+(real cracks are broken lines; pieces that line up across a longer gap, where a ring crossing
+hides the radial's crest, are joined), a track must cross half the annulus (specks and flakes
+do not), and each track counts by its crossings on its inner half, so a crack that forks
+inside the annulus counts once while two that touch count
 twice; the interval comes from stricter and looser track lengths. The crossing profile n(r)
 counts crossings on circles further out; rings are radii where ring-direction pixels cover a
 good part of a turn, read with a tolerance that grows with the radius (oblique views).
@@ -54,8 +58,10 @@ CREST_SEP = 3.0
 CREST_DRIFT = 1.0
 LINK_PX = 4.0
 # A crest within LOBE_PX [px of arc] of one LOBE_RATIO times stronger is the ridge filter's
-# side lobe of that crack (most false crests sat 4 to 10 px from a true one).
-LOBE_PX = 10.0
+# side lobe of that crack. (10 px cost more true crests of thin cracks beside thick ones than
+# it removed lobes: on 40 easy dev photos 11 true crests lost against 4 at 5 px, for one more
+# false crest kept.)
+LOBE_PX = 5.0
 LOBE_RATIO = 2.5
 
 
@@ -274,8 +280,8 @@ def _radial_opening(pol: np.ndarray, length: int = 5, max_slope: int = 2) -> np.
 def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor) -> np.ndarray:
     """Where the ridge crests cross each circle of the annulus: a (n_theta, radius) mask of
     the peaks of the ridge strength along each circle, sampled bilinearly (a thin crack that
-    the rounded samples of a skeleton step over still raises the profile) after a grey opening
-    along the radius (what runs outwards stays; rings and specks drop). Two cracks count as two
+    the rounded samples of a skeleton step over still raises the profile) after the slanted
+    radial opening of :func:`_radial_opening` (what runs outwards stays; rings and specks drop). Two cracks count as two
     when their crests are apart, however close their masks, which is where skeletons merge."""
     import cv2
     from scipy.signal import find_peaks

@@ -25,6 +25,11 @@ __all__ = ["CrackMap", "crack_map", "working_gray"]
 # gains nothing that the crack-preserving reduction has not kept.
 MIN_SIDE = 640
 MAX_SIDE = 1024
+# The finest scales [px] of ridge_fine, and the share of the strong ridge pixels one polarity
+# must hold for a photo to be treated as one-polarity (on the dev photos, the easy ones,
+# drawn with one polarity, were at or beyond 0.88 / 0.12 but for one; medium ones spread).
+FINE_MAX = 1.8
+SINGLE_POLARITY = 0.9
 
 
 @dataclasses.dataclass
@@ -34,6 +39,7 @@ class CrackMap:
     ``ridge`` is the ridge strength (in units of local contrast), ``mask`` the kept crack pixels,
     ``skeleton`` their one-pixel centre lines, ``ux, uy`` the unit crack direction (x right, y
     down; sign arbitrary), ``polarity`` +1 for light cracks, -1 for dark ones, 0 elsewhere;
+    ``ridge_fine`` the same over the fine scales only (see :func:`crack_map`);
     ``texture`` where the image is busy with fine structure in all directions (crushed glass):
     the smoothed total curvature at the finest scale, in units of the high threshold.
     """
@@ -48,6 +54,7 @@ class CrackMap:
     texture: np.ndarray
     scale: float
     threshold: tuple[float, float]
+    ridge_fine: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -114,7 +121,7 @@ def crack_map(
     low: float | None = None,
     min_size: int | None = None,
     scale: float = 1.0,
-    polarity: str = "both",
+    polarity: str = "auto",
 ) -> CrackMap:
     """Crack map of a working-resolution gray image (float32 in [0, 1]).
 
@@ -122,8 +129,12 @@ def crack_map(
     ridge strength (Weber contrast: 0.1 is a crack 10 % lighter or darker than the light
     around it; default from the noise of the photo, at least 0.04 and 0.015); ``min_size`` [px] drops crack blobs smaller than this (default 0.6 % of the
     image diagonal); ``scale`` is recorded (working px per photo px); ``polarity`` is
-    ``"both"``, ``"dark"`` or ``"light"`` (with one polarity, the strips of glass between dense
-    dark cracks are not mistaken for light cracks competing with them).
+    ``"auto"`` (one polarity when the photo's strongest ridges are nearly all of one kind,
+    else both), ``"both"``, ``"dark"`` or ``"light"`` (with one polarity, the strips of glass
+    between dense dark cracks are not mistaken for light cracks competing with them).
+    ``ridge_fine`` of the result is the ridge over the scales up to FINE_MAX only: where two
+    cracks run a few pixels apart, the coarsest scale sees one broad ridge over both, the fine
+    ones a crest on each (the radial count reads it).
     """
     import cv2
     from skimage.feature import hessian_matrix, hessian_matrix_eigvals
@@ -140,6 +151,8 @@ def crack_map(
     ux = np.zeros(gray.shape, np.float32)
     uy = np.zeros(gray.shape, np.float32)
     texture = None
+    fine = None
+    raw = []
     grid = np.mgrid[0:gray.shape[0], 0:gray.shape[1]].astype(np.float32)
     for s in sigmas:
         hrr, hrc, hcc = hessian_matrix(norm, s, mode="reflect", order="rc", use_gaussian_derivatives=False)
@@ -161,22 +174,28 @@ def crack_map(
         # Normal of a light ridge: phi + 90 deg, i.e. (row, col) = (-sin, cos); of a dark one: phi.
         bright = s2 * (-l2 - np.abs(l1)) * _two_sided(smooth, grid, -d2s * sphi, d2s * cphi, +1)
         dark = s2 * (l1 - np.abs(l2)) * _two_sided(smooth, grid, d2s * cphi, d2s * sphi, -1)
+        raw.append((s, bright.astype(np.float32), dark.astype(np.float32), phi))
+    if polarity == "auto":
+        polarity = _dominant_polarity(raw[0][1], raw[0][2], high)
+    if polarity not in ("both", "dark", "light"):
+        raise ValueError(f"polarity must be 'auto', 'both', 'dark' or 'light', got {polarity!r}")
+    for s, bright, dark, phi in raw:
         # A light crack has dark side lobes in the Hessian (and a dark one light lobes), at
         # about half its strength: a response beside a stronger one of the other polarity is
         # such a lobe, not a crack.
-        se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * math.ceil(2.5 * s) + 1,) * 2)
-        bright_max = cv2.dilate(bright.astype(np.float32), se)
-        dark_max = cv2.dilate(dark.astype(np.float32), se)
         if polarity == "both":
+            se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * math.ceil(2.5 * s) + 1,) * 2)
+            bright_max = cv2.dilate(bright, se)
+            dark_max = cv2.dilate(dark, se)
             bright = np.where(bright > dark_max, bright, 0.0)
             dark = np.where(dark > bright_max, dark, 0.0)
         elif polarity == "dark":
             bright = np.zeros_like(bright)
-        elif polarity == "light":
-            dark = np.zeros_like(dark)
         else:
-            raise ValueError(f"polarity must be 'both', 'dark' or 'light', got {polarity!r}")
+            dark = np.zeros_like(dark)
         strength = np.maximum(bright, dark).astype(np.float32)
+        if s <= FINE_MAX:
+            fine = strength if fine is None else np.maximum(fine, strength)
         better = strength > best
         best = np.where(better, strength, best)
         pol = np.where(better, np.where(bright >= dark, 1, -1), pol).astype(np.int8)
@@ -185,10 +204,12 @@ def crack_map(
         ux = np.where(better, np.sin(along), ux).astype(np.float32)
         uy = np.where(better, np.cos(along), uy).astype(np.float32)
     ridge = np.maximum(best, 0.0)
+    fine = ridge if fine is None else np.maximum(fine, 0.0)
     # The borders of the image are edges of the filters' padding, not cracks.
     m = int(math.ceil(2 * max(sigmas))) + 1
-    ridge[:m] = ridge[-m:] = 0
-    ridge[:, :m] = ridge[:, -m:] = 0
+    for a in (ridge, fine):
+        a[:m] = a[-m:] = 0
+        a[:, :m] = a[:, -m:] = 0
     mask = apply_hysteresis_threshold(ridge, low, high)
     diag = math.hypot(*gray.shape)
     if min_size is None:
@@ -205,7 +226,29 @@ def crack_map(
     crest = cv2.morphologyEx(crest.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
     skeleton = skeletonize(crest.astype(bool) & mask)
     pol = np.where(mask, pol, 0).astype(np.int8)
-    return CrackMap(gray, ridge, mask, skeleton, ux, uy, pol, texture, scale, (high, low))
+    return CrackMap(gray, ridge, mask, skeleton, ux, uy, pol, texture, scale, (high, low), fine)
+
+
+def _dominant_polarity(bright: np.ndarray, dark: np.ndarray, high: float) -> str:
+    """``"light"`` or ``"dark"`` when one polarity holds at least SINGLE_POLARITY of the
+    finest-scale ridge pixels above half the strongest responses, else ``"both"``. In a photo whose cracks are all light
+    (or all dark), the strips of glass between close cracks and the filter's side lobes are
+    the only responses of the other polarity; letting them compete suppresses thin cracks
+    beside thick ones."""
+    # A line's side lobes hold as much response as the line itself (the filter integrates
+    # to zero across it) but at about half its peak: count what comes near the strongest.
+    level = max(high, 0.5 * float(np.percentile(np.maximum(bright, dark)[::2, ::2], 99.5)))
+    strong_b = int((bright > level).sum())
+    strong_d = int((dark > level).sum())
+    total = strong_b + strong_d
+    if total == 0:
+        return "both"
+    share = strong_b / total
+    if share >= SINGLE_POLARITY:
+        return "light"
+    if share <= 1.0 - SINGLE_POLARITY:
+        return "dark"
+    return "both"
 
 
 def _crest(ridge: np.ndarray, ux: np.ndarray, uy: np.ndarray) -> np.ndarray:
