@@ -235,7 +235,9 @@ def test_crossing_profiles_and_rings_inform_their_parameters():
             hist = hist - b
             hist[1:] += 2 * b[:-1]
             if s % 4 == 0:
-                prof.append((s * step, float(hist.sum())))
+                # After s branching chances: radii between s and s + 1 steps (the generator:
+                # ceil(rho) - 1 chances at rho steps); here the middle.
+                prof.append(((s + 0.5) * step, float(hist.sum())))
         rings = [scale_true * r0 * g_true**m * np.exp(0.05 * rng.standard_normal()) for m in range(4)]
         obs.append(Observation(row=i + 2, label=f"o{i}", material=glass, material_name="soda-lime",
                                thickness=4e-3, speed=10.0, speed_sigma=0.0, step=step, ring_r0=r0,

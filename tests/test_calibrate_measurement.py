@@ -11,19 +11,26 @@ import jax.numpy as jnp
 import jax.random as jr
 import numpy as np
 import pytest
+from scipy import stats
 
 from glassfrac import GlassfracError, get_material
 from glassfrac.calibrate import Observation, build_data, log_posterior, read_manifest
 from glassfrac.calibrate._model import (
     PARAMETER_NAMES,
+    branch_growth_moments,
     expected_branch_growth,
     expected_observed_count_jit,
+    expected_observed_moments_jit,
     lateral_sd_steps,
     merge_probability,
     merge_probability_table,
+    merge_variance,
+    merge_variance_table,
     pointwise,
     to_unconstrained,
     visible_count,
+    visible_moments_np,
+    visible_pmf,
 )
 from glassfrac.calibrate._pipeline import observation
 from glassfrac.physics import count_log_pmf
@@ -130,15 +137,28 @@ def test_no_branching_no_crowding_gives_nbar_and_hand_counts_unchanged():
     # spacing (157 px / 22 crossings) never comes within half a spacing: no merging.
     assert float(flat.crowd_mask[0]) == 1.0 and float(flat.crowd_sigma[0]) == 0.0
     assert float(expected_observed_count_jit(u, flat)[0]) == pytest.approx(nbar[0], rel=1e-12)
-    # With branching: G is the branching table at ceil(rho) - 1 (rho = 2 steps here: one chance).
+    # With branching: the crossings at rho = 2 steps have had one branching chance (the
+    # table read at rho - 1/2 = 1.5 steps, between T(1) and T(2)).
     u2 = jnp.asarray(to_unconstrained({"k": 2.1, "beta": 0.45, "branch_prob": 0.3}))
-    g = float(np.asarray(expected_branch_growth(0.3, 2.0))[1])
+    table = np.asarray(expected_branch_growth(0.3, 2.0))
+    assert table[1] == pytest.approx(1.3)
     two = build_data([_obs(0, 14, measurement={**meas, "crack_width_px": 0.0},
                            scale=2 * STEP / 25.0 * (1 - 1e-9))])
-    assert int(two.count_index[0]) == 1
-    want = float(visible_count(nbar[0] * g, float(two.crowd_delta[0]), float(two.crowd_sigma[0])))
-    assert float(expected_observed_count_jit(u2, two)[0]) == pytest.approx(want, rel=1e-12)
-    assert g == pytest.approx(1.3)
+    assert float(two.count_steps[0]) == pytest.approx(1.5)
+    g = 0.5 * (table[1] + table[2])
+    # Mean crossings G n-bar; visible: the mean over the crossings' law of the visible count
+    # (1 px merge distance, the walk's sideways noise), against a direct sum.
+    mean, var = (np.asarray(x)[0] for x in expected_observed_moments_jit(u2, two))
+    r = float(np.exp(to_unconstrained({})[2]))
+    second = float(np.interp(1.5, np.arange(table.size), np.asarray(branch_growth_moments(0.3, 2.0)[1])))
+    mu_c, var_c = g * nbar[0], g**2 * (nbar[0] + nbar[0] ** 2 / r) + (second - g**2) * nbar[0]
+    rc = mu_c**2 / (var_c - mu_c)
+    c = np.arange(400)
+    w = stats.nbinom.pmf(c, rc, rc / (rc + mu_c))
+    a, t = visible_moments_np(c, float(two.crowd_delta[0]), float(two.crowd_sigma[0]))
+    assert mean == pytest.approx(np.sum(w * a), rel=1e-9)
+    assert var == pytest.approx(np.sum(w * (a**2 + t)) - np.sum(w * a) ** 2, rel=1e-9)
+    assert np.sum(w * c) == pytest.approx(mu_c, rel=1e-9) and mean < mu_c
     # The hand count's term is the plain negative binomial around k V*^beta.
     lp = np.asarray(pointwise(u, data)["radial"])
     want = float(count_log_pmf(14, nbar[3], float(np.exp(to_unconstrained({})[2]))))
@@ -228,10 +248,139 @@ def test_model_matches_generator_and_renderer():
                     "crack_width_px": float(np.mean(t["widths_px"]))}
             o = _obs(0, seen[-1], measurement=meas, scale=1.0 / t["px_per_m"], step=float(p.step))
             d = build_data([o])
-            g = float(np.asarray(expected_branch_growth(float(p.branch_prob), 2.0))[int(d.count_index[0])])
+            table = np.asarray(expected_branch_growth(float(p.branch_prob), 2.0))
+            g = float(np.interp(float(d.count_steps[0]), np.arange(table.size), table))
             model.append(float(visible_count(n * g, float(d.crowd_delta[0]), float(d.crowd_sigma[0]))))
             bare.append(n * g)
         got, want = np.mean(seen), np.mean(model)
         assert got == pytest.approx(want, rel=0.10), (n, h, got, want)
         if n >= 20:  # crowding matters there, and the model tells it from no crowding
             assert abs(got - want) < 0.5 * abs(np.mean(bare) - got), (n, h, got, want)
+
+
+def test_branch_growth_moments_match_simulation():
+    """Mean and variance of the crack ends per radial against a direct simulation of the
+    branching process (and the closed form after one chance: 1 or 2 ends)."""
+    p, decay, steps = 0.1, 2.0, 25
+    mean, second = (np.asarray(x) for x in branch_growth_moments(p, decay, steps))
+    np.testing.assert_allclose(mean, np.asarray(expected_branch_growth(p, decay, steps)), rtol=1e-12)
+    assert second[0] == 1.0 and second[1] == pytest.approx(1 + 3 * p)  # E X^2, X = 1 + Bern(p)
+    rng = np.random.default_rng(3)
+    hist = np.zeros((20000, 8), dtype=int)
+    hist[:, 0] = 1
+    q = p ** (decay ** np.arange(8))
+    for s in range(1, steps + 1):
+        b = rng.binomial(hist, q)
+        hist = hist - b
+        hist[:, 1:] += 2 * b[:, :-1]
+        if s in (5, 25):
+            x = hist.sum(axis=1)
+            assert x.mean() == pytest.approx(mean[s], rel=0.01)
+            assert x.var() == pytest.approx(second[s] - mean[s] ** 2, rel=0.05)
+
+
+def test_merge_variance_table_limits():
+    xs, ss, q = merge_variance_table()
+    _, _, prob = merge_probability_table()
+    assert np.all(q >= 0) and np.all(q[0] == 0.0)
+    # Below the binomial P (1 - P) (the gaps around a circle add up), about a third at x = 1.
+    assert np.all(q <= prob * (1 - prob) + 0.01)
+    i1 = int(np.argmin(np.abs(xs - 1.0)))
+    assert 0.2 < q[i1, 0] / (prob[i1, 0] * (1 - prob[i1, 0])) < 0.5
+    # No sideways noise: nothing merges below half a spacing, all above 1.5.
+    assert np.all(q[(xs < 0.5) | (xs > 1.5), 0] == 0.0)
+    got = float(merge_variance(xs[40], ss[6]))
+    assert got == pytest.approx(q[40, 6], abs=1e-12)
+
+
+@pytest.mark.parametrize("a,t", [(12.4, 0.1), (12.4, 0.24), (12.4, 0.3), (12.4, 2.0),
+                                 (5.0, 0.0), (3.0, 0.5), (30.7, 6.0)])
+def test_visible_pmf_has_the_moments(a, t):
+    v = np.arange(0, 80)
+    pm = visible_pmf(v, a, t)
+    assert np.all(pm >= 0) and pm.sum() == pytest.approx(1.0, abs=1e-12)
+    mean = np.sum(pm * v)
+    assert mean == pytest.approx(a, abs=2e-3)
+    f = a - math.floor(a)
+    want = max(t, f * (1 - f))  # an integer with mean a has at least f (1 - f)
+    assert np.sum(pm * (v - mean) ** 2) == pytest.approx(want, rel=0.01, abs=1e-6)
+
+
+def _simulate_visible(n, delta, sigma, circumference, rng):
+    """The visible lines of n crossings at the generator's jittered even spacing, moved by a
+    Gaussian of sd sigma [px] and merged below delta [px] (the renderer's rule)."""
+    if n == 0:
+        return 0
+    pos = (np.arange(n) + rng.uniform(-0.25, 0.25, n)) * circumference / n
+    pos = np.sort(np.mod(pos + sigma * rng.standard_normal(n), circumference))
+    gaps = np.diff(np.concatenate([pos, pos[:1] + circumference]))
+    return max(int(np.sum(gaps >= delta)), 1)
+
+
+def test_photo_count_law_matches_simulation():
+    """The predictive law of a crowded photo count (exp of the likelihood over all counts)
+    against a simulation of the process it models: n ~ NB(n-bar, r) radials, each one
+    crossing, merged on the circle. Crowding narrows the scatter well below the count of
+    radials' (which a negative binomial with the fitted dispersion would keep), and the law
+    has the simulated mean and variance."""
+    r_px, width, r_disp = 25.0, 2.0, 25.0
+    meas = {"count_radius_px": r_px, "crack_width_px": width}
+    vs = np.arange(0, 90)
+    obs = [_obs(i, int(v), measurement={**meas, "n_radial": int(v)}, scale=2 * STEP / r_px)
+           for i, v in enumerate(vs)]
+    data = build_data(obs)
+    assert data.has_photo
+    u = jnp.asarray(to_unconstrained({"k": 2.1, "beta": 0.45, "dispersion": r_disp,
+                                      "branch_prob": 1e-12}))
+    nbar = 2.1 * float(data.v_star[0]) ** 0.45
+    pmf = np.exp(np.asarray(jax.jit(pointwise)(u, data)["radial"])[:vs.size])
+    assert pmf.sum() == pytest.approx(1.0, abs=2e-3)
+    mean = np.sum(pmf * vs)
+    var = np.sum(pmf * (vs - mean) ** 2)
+    m_model, v_model = (float(np.asarray(x)[0]) for x in expected_observed_moments_jit(u, data))
+    assert m_model == pytest.approx(mean, rel=2e-3) and v_model == pytest.approx(var, rel=0.02)
+    circ = 2 * math.pi * r_px
+    sigma = float(data.crowd_sigma[0]) * circ
+    rng = np.random.default_rng(5)
+    n = rng.negative_binomial(r_disp, r_disp / (r_disp + nbar), 20000)
+    seen = np.array([_simulate_visible(k, width + 1.0, sigma, circ, rng) for k in n])
+    assert nbar > 20 and seen.mean() < 0.85 * nbar  # crowded
+    assert mean == pytest.approx(seen.mean(), rel=0.02)
+    assert var == pytest.approx(seen.var(), rel=0.10)
+    assert var < 0.5 * (nbar + nbar**2 / r_disp)  # far narrower than the radials' scatter
+    # The law's shape too: total variation distance to the simulated histogram.
+    hist = np.bincount(seen, minlength=vs.size)[:vs.size] / seen.size
+    assert 0.5 * np.abs(hist - pmf).sum() < 0.06
+
+
+def test_branching_index_rule_against_generator():
+    """Crack crossings of circles of the generator's patterns against the branching table:
+    at rho steps the cracks have had ceil(rho) - 1 chances; read at rho - 1/2 (the rule of
+    the photo counts and the profiles) the table matches mid-step radii, where read at rho
+    (the profile's old rule) it runs high."""
+    from glassfrac.params import pattern_params
+    from glassfrac.pattern import generate, rectangle
+    from glassfrac.pattern._generate import Capacity
+
+    outline = rectangle(1.0, 1.0)
+    n, prob = 40, 0.2
+    p = pattern_params(GLASS, 4e-3, 10.0, n_radial=n, branch_prob=prob, n_rings=0)
+    cap = Capacity.for_params(p, outline)
+    table = np.asarray(expected_branch_growth(prob, float(p.branch_decay)))
+    rhos = np.arange(1.5, 8.0, 1.0)
+    total = np.zeros(rhos.size)
+    reps = 12
+    centre = np.asarray(p.impact)
+    for rep in range(reps):
+        pattern = generate(p, key=jr.key(rep), outline=outline, capacity=cap)
+        for crack in pattern.cracks:
+            if crack.kind in ("radial", "branch"):
+                d = np.hypot(*(crack.points - centre).T) / float(p.step)
+                total += [np.sum((d[:-1] - r) * (d[1:] - r) < 0) for r in rhos]
+    seen = total / (reps * n)
+    grid = np.arange(table.size)
+    new = np.interp(rhos - 0.5, grid, table)
+    old = np.interp(rhos, grid, table)
+    np.testing.assert_allclose(new, table[np.ceil(rhos).astype(int) - 1], rtol=1e-12)
+    assert np.abs(seen / new - 1).max() < 0.04, seen / new
+    assert np.mean(seen / old) < np.mean(seen / new) - 0.03, (seen / old, seen / new)

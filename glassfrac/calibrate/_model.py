@@ -36,48 +36,65 @@ Likelihood, one term per kind of data (each observation contributes what it has)
 * photo counts: a radial count that a photo measurement produced (``Observation.measurement``
   with the analysis's ``count_radius_px``) is the number of crack *lines visible* on the
   counting circle, not the number of radials n, and is modelled as such (hand counts
-  ``radial_count`` count n and keep the mean above). The negative binomial (same dispersion)
-  is centred on :func:`visible_count` of ``m = k V*^beta G``:
+  ``radial_count`` count n and keep the negative binomial above; ``dispersion`` is always the
+  dispersion of n, what the generator and ``predict`` use). Its law is the pushforward of
+  the radials' negative binomial through branching and crowding,
+  ``P(V = v) = sum_c P(C = c) P(V = v | C = c)``:
 
-  - branching, ``G``: crossings per radial at the counting radius, ``T(ceil(rho) - 1)`` of
-    :func:`expected_branch_growth` with the fitted branch_prob and branch_decay, ``rho`` the
-    counting radius in generator steps (``count_radius_px`` times the pixel scale over the
-    step; a crack crosses the circle on its step ``ceil(rho)``, reached by the cracks alive
-    after ``ceil(rho) - 1`` branching chances, checked against the generator). With no pixel
-    scale rho is unknown and ``G = 1``.
+  - branching: the crossings C of the circle are the crack ends of n ~ NB(n-bar, r) radials,
+    each with mean ``G`` and variance ``v1 = S - G^2`` (:func:`branch_growth_moments`, the
+    fitted branch_prob and branch_decay), read at ``rho - 1/2``, ``rho`` the counting
+    radius in generator steps (``count_radius_px`` times the pixel scale over the step). A
+    crack crosses radius rho on its step ``ceil(rho)``, reached by the cracks alive after
+    ``ceil(rho) - 1`` branching chances: the table at rho - 1/2 is exactly that at mid-step
+    and, linear between, follows the generator's crossings across step boundaries, where its
+    branch points are not sharp (tests/test_calibrate_measurement.py). C is taken as the
+    negative binomial with the compound's mean ``G n-bar`` and variance
+    ``G^2 Var n + v1 n-bar`` (:func:`_photo_crossing_law`). With no pixel scale rho is
+    unknown and ``G = 1``, ``v1 = 0``: C = n.
   - crowding: crossings closer along the circle than ``delta = crack_width_px + 1 px`` show as
-    one line (:func:`glassfrac.photo.synth.truth_crossings`). Visible lines = gaps between
-    neighbouring crossings that are at least delta, so ``E = m (1 - P) + P^m`` (the last term:
-    all merged, one line), ``P`` the probability that a gap is below delta. The generator
-    places radials at even spacing with a random phase and a uniform jitter of +-1/4 spacing,
-    and the walk moves each crossing sideways by a Gaussian of sd ``sigma`` (jaggedness and
-    curviness, exact for the generator's walk at radius rho, in px); so ``P`` depends on
-    ``x = m delta / C`` and ``s = m sigma / C`` (C = 2 pi count_radius_px), and is tabulated
-    once by simulation (:func:`merge_probability_table`, fixed seed; gaps of sorted positions,
-    so heavy noise tends to independent uniform angles, ``P = 1 - exp(-x)``). For independent
-    uniform angles ``P`` would be ``1 - exp(-x)`` at every m: that overstates the merging of
-    the generator's nearly even stars (at x = 0.5, 0.39 against 0 to 0.3 by noise). With no
-    pixel scale sigma is unknown and taken as 0 (a pure jittered lattice: merging of crowded
-    stars is understated). A measurement without ``crack_width_px`` gets no crowding, and
-    one without ``count_radius_px`` (extraction caches from before the analysis reported
-    them) is taken as a count of radials, like a hand count.
+    one line (:func:`glassfrac.photo.synth.truth_crossings`). Given c crossings the visible
+    lines (gaps at least delta, one when all merge) have mean ``c (1 - P) + P^c``
+    (:func:`visible_count`, ``P`` the probability that a gap is below delta) and variance
+    ``c Q`` (Q: :func:`merge_variance_table`, well below the binomial ``P (1 - P)``: the
+    gaps round a circle add up). The generator places radials at even spacing with a random
+    phase and a uniform jitter of +-1/4 spacing, and the walk moves each crossing sideways by
+    a Gaussian of sd ``sigma`` (jaggedness and curviness, exact for the generator's walk at
+    radius rho, in px); so P and Q depend on ``x = c delta / C`` and ``s = c sigma / C``
+    (C = 2 pi count_radius_px) and are tabulated once by simulation
+    (:func:`merge_probability_table`, fixed seed; heavy noise tends to independent uniform
+    angles, ``P = 1 - exp(-x)``, which would overstate the merging of the generator's nearly
+    even stars). ``P(V = v | C = c)`` is the integer law with that mean and variance
+    (:func:`visible_pmf`: two-point, discretised normal or a mixture of the two); it depends
+    on the data only, so it is computed once with them (:func:`visible_kernel`, over the
+    window of c where it is above 1e-6 of its largest value) and the likelihood sums the
+    crossings' negative binomial over that window: fixed shapes, ``W`` log terms per row and
+    speed node. With no pixel scale sigma is unknown and taken as 0 (a pure jittered lattice:
+    merging of crowded stars is understated). A measurement without ``crack_width_px`` gets
+    no crowding (V = C), and one without ``count_radius_px`` (extraction caches from before
+    the analysis reported them) is taken as a count of radials, like a hand count.
+  - why the whole law and not a negative binomial around the mean visible count: crowding
+    narrows the scatter (``Var V`` is about ``h'(G n-bar)^2 Var C`` plus the merging's
+    ``c Q``, often below the mean, which no negative binomial can have), and a single
+    dispersion then runs high to fit it (77 [36, 1420] for a true 25 on the benchmark's
+    renderer truth before this law).
   - checked against :func:`glassfrac.pattern.generate` + :func:`glassfrac.photo.synth.render_photo`
     (tests/test_calibrate_measurement.py): for 3 to 45 radials on 300 and 500 px photos the
     expected count was within 3% of the mean of ``truth_crossings`` at the render's counting
     radius, with delta from the mean drawn width (the mean, not the median, is the expected
-    merge distance: the rule adds half of each neighbour's width).
+    merge distance: the rule adds half of each neighbour's width); and the whole law against
+    a simulation of NB radials merged on a circle (mean within 2%, variance within 10%).
   - assumptions: branch children and wiggle re-crossings are spaced like the radials (the
-    spacing is C/m); curviness and jaggedness are the generator's defaults (not fitted); the
-    drawn crack width of the photo is the analysis's ``crack_width_px``; the NB is centred on
-    the crowded mean of the *mean* crossing count (no average of the crowding over the
-    count's scatter, which is concave at high counts, so the mean is slightly high there)
-    and keeps the fitted dispersion (crowding also narrows the scatter of crowded counts;
-    the single dispersion does not model that).
+    spacing is C/c); curviness and jaggedness are the generator's defaults (not fitted); the
+    drawn crack width of the photo is the analysis's ``crack_width_px``; the merges of a
+    circle with c crossings are those of the 64-crossing table (per crossing).
 * crossing profiles n(r): cracks branch as the generator grows them (per step probability p at
   depth 0, p**decay**d at depth d; a branch turns one crossing into two). The expected number of
-  cracks after s steps comes from the exact per-depth recursion; the increments of the observed
+  cracks after s steps comes from the exact per-depth recursion, read at ``rho - 1/2`` for a
+  radius of rho steps (as for the photo counts); the increments of the observed
   profile between successive radii are Poisson with mean ``c(r_prev) (T(s)/T(s_prev) - 1)``
-  (branching is Markov in the current count, so increments are close to independent).
+  (branching is Markov in the current count, so increments are close to independent). The
+  profile's crossings are counted as they show, without the crowding model of the counts.
 * ring radii: ``log r_i ~ Normal(log(ring_scale r0_phys) + i log(ring_growth), ring_scatter)``
   for the i-th ring from the centre, r0_phys the physics default of :func:`glassfrac.params.pattern_params`.
 * ring counts without radii: Poisson around the number of rings ``r0 g^i`` inside the reach,
@@ -96,6 +113,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import gammaln
+from scipy.special import gammaln as gammaln_np
 
 from .._errors import GlassfracError
 from ..materials import Material
@@ -118,6 +136,12 @@ __all__ = [
     "pointwise",
     "expected_branch_growth",
     "expected_observed_count",
+    "expected_observed_moments",
+    "branch_growth_moments",
+    "merge_variance",
+    "merge_variance_table",
+    "visible_kernel",
+    "visible_pmf",
     "visible_count",
     "merge_probability",
     "merge_probability_table",
@@ -305,11 +329,22 @@ class ObservationData(eqx.Module):
     ring_log_reach: jax.Array  # (N,) log(reach / r0_phys)
     # Photo counts (see the module docstring): the branching table's entry at the counting
     # radius, merge distance and sideways sd over the circle's circumference.
-    count_index: jax.Array  # (N,) int, ceil(rho) - 1
+    count_steps: jax.Array  # (N,) max(rho - 1/2, 0): where the branching table is read
     count_branch_mask: jax.Array  # (N,) apply the branching factor
     crowd_delta: jax.Array  # (N,) delta / C
     crowd_sigma: jax.Array  # (N,) sigma / C
     crowd_mask: jax.Array  # (N,) apply the crowding factor
+    # The photo-count likelihood (module docstring): rows counted by the measurement model,
+    # and the kernel P(V = observed | C = c) over each row's window of crossing counts c,
+    # all rows' windows end to end (L entries, padded; padding belongs to row N).
+    photo_mask: jax.Array  # (N,)
+    kernel_start: jax.Array  # (N,) first c of the row's window
+    kernel_row: jax.Array  # (L,) int, the row of each entry
+    kernel_first: jax.Array  # (L,) int, index of the entry that starts its row's window
+    kernel_c: jax.Array  # (L,) c
+    kernel_log: jax.Array  # (L,) log K(c) - log c!
+    # Whether any row has a photo count (without, the photo term is skipped).
+    has_photo: bool = eqx.field(static=True, default=False)
 
     @property
     def size(self) -> int:
@@ -363,15 +398,20 @@ def build_data(observations: list[Observation], *, pad_to: int | None = None) ->
     rc = np.zeros(n)
     rcm = np.zeros(n)
     reach = np.zeros(n)
-    c_index = np.zeros(n, dtype=np.int32)
+    c_index = np.zeros(n)
     c_branch = np.zeros(n)
     c_delta = np.zeros(n)
     c_sigma = np.zeros(n)
     c_mask = np.zeros(n)
+    p_mask = np.zeros(n)
+    kernels: list[tuple[int, np.ndarray] | None] = [None] * n
     for i, o in enumerate(observations):
         photo = _photo_count_terms(o)
         if photo is not None:
             c_index[i], c_branch[i], c_delta[i], c_sigma[i], c_mask[i] = photo
+            if c_branch[i] > 0 or c_mask[i] > 0:
+                p_mask[i] = 1.0
+                kernels[i] = visible_kernel(int(o.n_radial), c_delta[i], c_sigma[i])
         vs[i] = float(v_star(o.material, o.thickness, o.speed))
         sig[i] = math.log1p(o.speed_sigma / o.speed) if o.speed_sigma > 0 else 0.0
         if o.n_radial is not None:
@@ -390,13 +430,33 @@ def build_data(observations: list[Observation], *, pad_to: int | None = None) ->
             rc[i] = o.n_rings
             rcm[i] = 1.0
         reach[i] = math.log(o.reach / o.ring_r0)
+    # Windows end to end, padded to a multiple of 256 entries (shared compilations).
+    k_start = np.zeros(n)
+    k_row, k_first, k_c, k_log = [], [], [], []
+    for i, k in enumerate(kernels):
+        if k is not None:
+            k_start[i] = k[0]
+            c = k[0] + np.arange(len(k[1]), dtype=float)
+            k_first += [len(k_row)] * len(c)
+            k_row += [i] * len(c)
+            k_c.append(c)
+            k_log.append(np.log(np.maximum(k[1], 1e-300)).clip(_NO_KERNEL, 0.0) - gammaln_np(c + 1.0))
+    size = len(k_row)
+    L = max(-(-size // 256) * 256, 256) if size else 1
+    k_row = np.array(k_row + [n] * (L - size), dtype=np.int32)
+    k_first = np.array(k_first + [size] * (L - size), dtype=np.int32)
+    k_c = np.concatenate(k_c + [np.zeros(L - size)])
+    k_log = np.concatenate(k_log + [np.full(L - size, _NO_KERNEL)])
     f = jnp.asarray
     return ObservationData(
         v_star=f(vs), log_speed_sigma=f(sig), n_radial=f(nr), radial_mask=f(rmask),
         cross_steps=f(cs), cross_count=f(cc), cross_mask=f(cm), ring_log_ratio=f(rl),
         ring_index=f(ri), ring_mask=f(rm), ring_count=f(rc), ring_count_mask=f(rcm),
-        ring_log_reach=f(reach), count_index=f(c_index), count_branch_mask=f(c_branch),
+        ring_log_reach=f(reach), count_steps=f(c_index), count_branch_mask=f(c_branch),
         crowd_delta=f(c_delta), crowd_sigma=f(c_sigma), crowd_mask=f(c_mask),
+        photo_mask=f(p_mask), kernel_start=f(k_start), kernel_row=f(k_row),
+        kernel_first=f(np.minimum(k_first, L - 1)), kernel_c=f(k_c), kernel_log=f(k_log),
+        has_photo=bool(p_mask.any()),
     )
 
 
@@ -417,7 +477,7 @@ def _positive(o: Observation, name: str, value, *, allow_zero: bool = False) -> 
 
 
 def _photo_count_terms(o: Observation):
-    """(branch table index, branch mask, delta / C, sigma / C, crowd mask) of a photo count,
+    """(branch table position, branch mask, delta / C, sigma / C, crowd mask) of a photo count,
     or None when the radial count is not a photo measurement (hand counts count n)."""
     m = o.measurement
     if m is None or o.n_radial is None or m.get("count_radius_px") is None:
@@ -426,13 +486,13 @@ def _photo_count_terms(o: Observation):
         return None
     r_px = _positive(o, "count_radius_px", m["count_radius_px"])
     circumference = 2.0 * math.pi * r_px
-    index, branch, sigma_px = 0, 0.0, 0.0
+    index, branch, sigma_px = 0.0, 0.0, 0.0
     scale = o.pixel_scale
     if scale is not None:
         if not (math.isfinite(float(scale)) and float(scale) > 0):
             raise GlassfracError(f"row {o.row} ({o.label}): pixel scale must be > 0 m/px, got {scale!r}")
         rho = r_px * float(scale) / o.step  # counting radius in generator steps
-        index = min(max(int(math.ceil(rho)) - 1, 0), MAX_STEPS)
+        index = min(max(rho - 0.5, 0.0), float(MAX_STEPS))
         branch = 1.0
         sigma_px = lateral_sd_steps(rho, o.curviness, o.jaggedness) * o.step / float(scale)
     width = m.get("crack_width_px")
@@ -473,6 +533,29 @@ _MERGE_S = np.concatenate([np.linspace(0.0, 1.0, 21), np.linspace(1.1, 2.0, 10),
 
 
 @functools.lru_cache(maxsize=None)
+def _merge_tables(points: int = 64, reps: int = 2000, seed: int = 0):
+    """The simulation behind :func:`merge_probability_table` and :func:`merge_variance_table`:
+    ``reps`` circles of ``points`` crossings at the generator's jittered even spacing moved
+    sideways by a Gaussian, sorted; per (x, s) the fraction of gaps below x and the variance,
+    across circles, of the number of gaps below x, per crossing."""
+    rng = np.random.default_rng(seed)
+    jitter = rng.uniform(-0.25, 0.25, (reps, points))
+    z = rng.standard_normal((reps, points))
+    base = np.arange(points)
+    prob = np.empty((_MERGE_X.size, _MERGE_S.size))
+    var = np.empty_like(prob)
+    for j, sd in enumerate(_MERGE_S):
+        pos = np.sort(np.mod(base + jitter + sd * z, points), axis=1)
+        gaps = np.diff(np.concatenate([pos, pos[:, :1] + points], axis=1), axis=1)
+        gaps.sort(axis=1)
+        # short[c, i]: gaps below x[i] on circle c.
+        short = np.stack([np.searchsorted(g, _MERGE_X, side="left") for g in gaps])
+        prob[:, j] = short.mean(axis=0) / points
+        var[:, j] = short.var(axis=0) / points
+    return prob, var
+
+
+@functools.lru_cache(maxsize=None)
 def merge_probability_table(points: int = 64, reps: int = 2000, seed: int = 0):
     """``(x, s, P)``: the probability ``P[i, j]`` that the gap between neighbouring crossings
     is below ``x[i]`` mean spacings when the crossings sit at the generator's jittered even
@@ -485,17 +568,135 @@ def merge_probability_table(points: int = 64, reps: int = 2000, seed: int = 0):
     triangular gap ``1 + U - U'`` (no merge below half a spacing, all merge above 1.5); large
     ``s`` tends to independent uniform angles, ``1 - exp(-x)``.
     """
-    rng = np.random.default_rng(seed)
-    jitter = rng.uniform(-0.25, 0.25, (reps, points))
-    z = rng.standard_normal((reps, points))
-    base = np.arange(points)
-    table = np.empty((_MERGE_X.size, _MERGE_S.size))
-    for j, sd in enumerate(_MERGE_S):
-        pos = np.sort(np.mod(base + jitter + sd * z, points), axis=1)
-        gaps = np.diff(np.concatenate([pos, pos[:, :1] + points], axis=1), axis=1).ravel()
-        gaps.sort()
-        table[:, j] = np.searchsorted(gaps, _MERGE_X, side="left") / gaps.size
-    return _MERGE_X.copy(), _MERGE_S.copy(), table
+    return _MERGE_X.copy(), _MERGE_S.copy(), _merge_tables(points, reps, seed)[0]
+
+
+@functools.lru_cache(maxsize=None)
+def merge_variance_table(points: int = 64, reps: int = 2000, seed: int = 0):
+    """``(x, s, Q)``: the variance of the number of merged gaps (gaps below ``x[i]``
+    spacings) on a circle of c crossings is ``c Q[i, j]``, from the same simulation as
+    :func:`merge_probability_table` (2000 circles per entry: about 3% Monte Carlo error).
+
+    Q is well below the binomial ``P (1 - P)``: the gaps around a circle add up to its
+    circumference, so a short gap makes its neighbours long (at ``x = 1``, Q is about
+    ``P (1 - P) / 3``). ``Q(0, s) = 0``; with ``s = 0``, 0 above ``x = 1.5`` (all merge).
+    """
+    return _MERGE_X.copy(), _MERGE_S.copy(), _merge_tables(points, reps, seed)[1]
+
+
+def _table_lookup_np(table, x, s):
+    """Bilinear lookup in a merge table in NumPy (the same interpolation and clamping as
+    :func:`merge_probability`), for the kernels built with the data."""
+    x = np.asarray(x, dtype=float)
+    ix = np.clip(x / (_MERGE_X[1] - _MERGE_X[0]), 0.0, _MERGE_X.size - 1.0)
+    js = np.interp(np.asarray(s, dtype=float), _MERGE_S, np.arange(_MERGE_S.size, dtype=float))
+    ix, js = np.broadcast_arrays(ix, js)
+    i0 = np.minimum(np.floor(ix).astype(int), _MERGE_X.size - 2)
+    j0 = np.minimum(np.floor(js).astype(int), _MERGE_S.size - 2)
+    fx, fs = ix - i0, js - j0
+    return ((1 - fx) * (1 - fs) * table[i0, j0] + fx * (1 - fs) * table[i0 + 1, j0]
+            + (1 - fx) * fs * table[i0, j0 + 1] + fx * fs * table[i0 + 1, j0 + 1])
+
+
+# Where the kernel of a photo count cannot produce the observed count (log P; exp() is 0).
+_NO_KERNEL = -1.0e3
+# The kernel keeps the crossing counts where it is above this fraction of its largest value.
+_KERNEL_CUT = 1e-6
+# Crossing counts for which the kernel is evaluated, and the widest window kept per row.
+_KERNEL_MAX_C = 2048
+_KERNEL_MAX_WIDTH = 256
+# Smallest sd of the discretised normal in the kernel: its mean is then within 0.002 of the
+# target and its variance within 0.3 % of b^2 + 1/12 (Poisson summation).
+_KERNEL_B0 = 0.5
+
+
+def _discretised_normal(v, a, b):
+    """P(V = v) for V = the nearest integer to Normal(a, b^2), the cells below 0 folded into
+    v = 0. NumPy, broadcasting."""
+    from scipy.special import ndtr
+
+    v = np.asarray(v, dtype=float)
+    upper = ndtr((v + 0.5 - a) / b)
+    lower = np.where(v <= 0, 0.0, ndtr((v - 0.5 - a) / b))
+    return np.where(v < 0, 0.0, upper - lower)
+
+
+def visible_pmf(v, a, t):
+    """P(V = v) of the visible count V given the crossings: an integer distribution with mean
+    ``a`` and variance ``t`` (the conditional mean and variance of the visible lines).
+
+    * ``t`` at most ``f (1 - f)`` (f the fractional part of a, the least variance an integer
+      with mean a can have): the two integers around a, with weights ``1 - f`` and ``f``;
+    * ``t`` above the variance of the discretised normal of sd 1/2 about a: that normal with
+      ``b^2 = t - 1/12`` (Sheppard's correction of rounding);
+    * between: the mixture of the two with the weight that matches t.
+
+    NumPy, broadcasting over ``v``, ``a``, ``t``.
+    """
+    v, a, t = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (v, a, t)))
+    fl = np.floor(a)
+    f = a - fl
+    two = np.where(v == fl, 1.0 - f, 0.0) + np.where(v == fl + 1, f, 0.0)
+    t_min = f * (1.0 - f)
+    # Exact moments of the discretised normal of sd B0 about a (on the integers near a).
+    grid = fl[..., None] + np.arange(-8, 10)
+    pn = _discretised_normal(grid, a[..., None], _KERNEL_B0)
+    mean_n = (pn * grid).sum(-1)
+    var_n = (pn * (grid - mean_n[..., None]) ** 2).sum(-1)
+    lam = np.clip((t - t_min) / np.maximum(var_n - t_min, 1e-12), 0.0, 1.0)
+    mixed = lam * _discretised_normal(v, a, _KERNEL_B0) + (1.0 - lam) * two
+    wide = _discretised_normal(v, a, np.sqrt(np.maximum(t - 1.0 / 12.0, _KERNEL_B0**2)))
+    return np.where(t >= var_n, wide, mixed)
+
+
+def visible_moments_np(c, delta_over_c, sigma_over_c):
+    """Mean and variance of the visible lines given ``c`` crossings (NumPy): mean
+    :func:`visible_count` (``c (1 - P) + P^c``), variance ``c Q`` of
+    :func:`merge_variance_table` (0 for c <= 1: no gap can merge)."""
+    c = np.asarray(c, dtype=float)
+    x, s = c * delta_over_c, c * sigma_over_c
+    prob = _table_lookup_np(merge_probability_table()[2], x, s)
+    q = _table_lookup_np(merge_variance_table()[2], x, s)
+    mean = c * (1.0 - prob) + np.exp(c * np.log(np.clip(prob, 1e-300, 1.0)))
+    mean = np.where(c <= 1, c, mean)
+    var = np.where(c <= 1, 0.0, c * q)
+    return mean, var
+
+
+def visible_kernel(v: int, delta_over_c: float, sigma_over_c: float):
+    """``(start, K)``: ``K[j] = P(V = v | C = start + j)``, the probability that a circle
+    crossed ``start + j`` times shows ``v`` lines (:func:`visible_pmf` with the moments of
+    :func:`visible_moments_np`), over the window of crossing counts where it is above 1e-6
+    of its largest value
+    (its first run, at most ``_KERNEL_MAX_WIDTH`` counts from the lowest; wider only when
+    the circle is so crowded that any number of crossings shows about as many lines). Without crowding
+    (``delta = 0``) the kernel is 1 at ``c = v`` only."""
+    c = np.arange(_KERNEL_MAX_C, dtype=float)
+    a, t = visible_moments_np(c, delta_over_c, sigma_over_c)
+    k = visible_pmf(v, a, t)
+    idx = np.flatnonzero(k > _KERNEL_CUT * k.max())
+    if idx.size == 0:  # the observed count is out of reach: the nearest crossing count
+        j = int(np.argmin(np.abs(a - v)))
+        return j, np.array([1e-300])
+    # The first run of such counts: on a crowded circle the visible count falls again once
+    # the crossings merge faster than they come, so far more crossings can show v lines too;
+    # that far side (several times more crossings than lines, where the crossings' law has
+    # no mass at any plausible parameters) is left out unless it joins the first run.
+    breaks = np.flatnonzero(np.diff(idx) > 1)
+    lo = int(idx[0])
+    hi = int(idx[breaks[0]]) if breaks.size else int(idx[-1])
+    hi = min(hi, lo + _KERNEL_MAX_WIDTH - 1)
+    return lo, k[lo:hi + 1].copy()
+
+
+def _table_lookup(table, x, s):
+    xs, ss = _MERGE_X, _MERGE_S
+    x = jnp.asarray(x)
+    ix = jnp.clip(x / (xs[1] - xs[0]), 0.0, xs.size - 1.0)
+    js = jnp.interp(jnp.asarray(s), jnp.asarray(ss, x.dtype), jnp.arange(ss.size, dtype=x.dtype))
+    ix, js = jnp.broadcast_arrays(ix, js)
+    return jax.scipy.ndimage.map_coordinates(jnp.asarray(table, x.dtype), [ix, js], order=1,
+                                             mode="nearest")
 
 
 def merge_probability(x, s):
@@ -503,13 +704,13 @@ def merge_probability(x, s):
     :func:`merge_probability_table`; ``x`` = merge distance / mean spacing, ``s`` = sideways
     sd / mean spacing (both clamped to the table: beyond ``x = 8`` P is 1 to 3e-4, beyond
     ``s = 4`` the angles are already close to independent). JAX, differentiable in both."""
-    xs, ss, table = merge_probability_table()
-    x = jnp.asarray(x)
-    ix = jnp.clip(x / (xs[1] - xs[0]), 0.0, xs.size - 1.0)
-    js = jnp.interp(jnp.asarray(s), jnp.asarray(ss, x.dtype), jnp.arange(ss.size, dtype=x.dtype))
-    ix, js = jnp.broadcast_arrays(ix, js)
-    return jax.scipy.ndimage.map_coordinates(jnp.asarray(table, x.dtype), [ix, js], order=1,
-                                             mode="nearest")
+    return _table_lookup(merge_probability_table()[2], x, s)
+
+
+def merge_variance(x, s):
+    """Q of :func:`merge_variance_table` (variance of the merged gaps per crossing), bilinear
+    like :func:`merge_probability`. JAX."""
+    return _table_lookup(merge_variance_table()[2], x, s)
 
 
 def visible_count(m, delta_over_c, sigma_over_c):
@@ -545,34 +746,130 @@ def expected_branch_growth(branch_prob, branch_decay, steps: int = MAX_STEPS):
     return jnp.concatenate([jnp.ones(1), totals])
 
 
-def _observed_log_mean(log_mean, th, data: ObservationData, table=None):
-    """log of the expected *observed* count from log n-bar (N, ...): unchanged for hand
-    counts; for photo counts times the branching factor G, then through the crowding of
-    :func:`visible_count` (module docstring)."""
-    if table is None:
-        table = expected_branch_growth(th["branch_prob"], th["branch_decay"])
-    g = jnp.where(data.count_branch_mask > 0, table[data.count_index], 1.0)
-    extra = (slice(None),) + (None,) * (log_mean.ndim - 1)
-    m = jnp.exp(log_mean) * g[extra]
-    crowded = data.crowd_mask[extra] > 0
-    # Rows without crowding get delta = 0, where the visible count is m (finite gradients).
-    vis = visible_count(m, jnp.where(crowded, data.crowd_delta[extra], 0.0),
-                        jnp.where(crowded, data.crowd_sigma[extra], 0.0))
-    return jnp.where(crowded, jnp.log(vis), jnp.log(m))
+def branch_growth_moments(branch_prob, branch_decay, steps: int = MAX_STEPS):
+    """``(T, S)``: mean and second moment of the number of crack ends one radial has after
+    s = 0..steps generator steps (T is :func:`expected_branch_growth`).
+
+    By first-step analysis of a crack of depth d with s steps left: it goes on (1 - q_d) or
+    branches into two independent cracks of depth d + 1 (q_d), so
+    ``M_d(s) = (1 - q_d) M_d(s-1) + 2 q_d M_{d+1}(s-1)`` and
+    ``S_d(s) = (1 - q_d) S_d(s-1) + q_d (2 S_{d+1}(s-1) + 2 M_{d+1}(s-1)^2)``, from
+    ``M_d(0) = S_d(0) = 1``; cracks below the deepest tracked level no longer branch.
+    The variance per radial is ``S - T^2``.
+    """
+    depth = jnp.arange(MAX_DEPTH)
+    q = jnp.exp(jnp.log(branch_prob) * branch_decay**depth)
+    ones = jnp.ones(MAX_DEPTH + 1, dtype=q.dtype)
+
+    def step(carry, _):
+        m, s2 = carry
+        m_new = (1.0 - q) * m[:-1] + 2.0 * q * m[1:]
+        s_new = (1.0 - q) * s2[:-1] + q * (2.0 * s2[1:] + 2.0 * m[1:] ** 2)
+        m = jnp.concatenate([m_new, m[-1:]])
+        s2 = jnp.concatenate([s_new, s2[-1:]])
+        return (m, s2), (m[0], s2[0])
+
+    _, (mean, second) = jax.lax.scan(step, (ones, ones), None, length=steps)
+    one = jnp.ones(1, dtype=q.dtype)
+    return jnp.concatenate([one, mean]), jnp.concatenate([one, second])
+
+
+def _photo_crossing_law(th, data: ObservationData, log_mean, mean_table, second_table,
+                        log_speed_sigma):
+    """Mean and negative-binomial r of the crossings C of each photo's counting circle (N,),
+    from log n-bar at the nominal speed (N,): ``C`` is the sum over ``n ~ NB(n-bar_z,
+    dispersion)`` radials of each one's crack ends at the counting radius (mean G, variance
+    ``v1 = S - G^2`` from :func:`branch_growth_moments` at ``count_steps``), with
+    ``n-bar_z = n-bar e^(beta s z)`` at the lognormal true speed (s the sd of log speed). So
+    ``E C = G E n-bar_z`` and ``Var C = G^2 (E n-bar_z + E n-bar_z^2 / r) + v1 E n-bar_z
+    + G^2 Var n-bar_z`` (lognormal moments), and C is taken as the negative binomial with
+    those two moments (exact without branching and speed sd: r_C = dispersion); the speed sd
+    of a few % widens the law of C by far less than its own scatter."""
+    branch = data.count_branch_mask > 0
+    grid = jnp.arange(mean_table.shape[0], dtype=mean_table.dtype)
+    g = jnp.where(branch, jnp.interp(data.count_steps, grid, mean_table), 1.0)
+    second = jnp.interp(data.count_steps, grid, second_table)
+    v1 = jnp.where(branch, jnp.clip(second - g**2, 0.0, None), 0.0)
+    bs2 = (th["beta"] * log_speed_sigma) ** 2
+    m1 = jnp.exp(log_mean + 0.5 * bs2)  # E n-bar_z
+    m2 = jnp.exp(2.0 * log_mean + 2.0 * bs2)  # E n-bar_z^2
+    mu = g * m1
+    # Var C - E C, written so that it stays positive and exact at no branching, no speed sd.
+    excess = (g**2 - g + v1) * m1 + g**2 * (m2 / th["dispersion"] + m2 - m1**2)
+    return mu, mu**2 / excess
+
+
+def _photo_log_lik(th, data: ObservationData, mean_table, second_table):
+    """log P(observed visible count) of each photo count (N,): the crossings' negative
+    binomial (:func:`_photo_crossing_law`) pushed through the kernel P(V = v | C = c) stored
+    with the data, ``log sum_c NB(c) K(c)`` over each row's window (all windows end to end:
+    the cost is the total window length, one log and one exp per entry)."""
+    log_mean = jnp.log(th["k"]) + th["beta"] * jnp.log(data.v_star)
+    mu, rc = _photo_crossing_law(th, data, log_mean, mean_table, second_table,
+                                 data.log_speed_sigma)  # (N,)
+    n = mu.shape[0]
+    pad = lambda x, v: jnp.concatenate([x, jnp.full((1,), v, x.dtype)])  # noqa: E731
+    mu_e, rc_e = pad(mu, 1.0)[data.kernel_row], pad(rc, 1.0)[data.kernel_row]
+    c = data.kernel_c
+    # log Gamma(c + r) - log Gamma(r): one log-gamma at the window's start, then the sum of
+    # log(c' + r) for c' from the start to c - 1 (a running sum, reset per window).
+    logs = jnp.log(c + rc_e)
+    run = jnp.cumsum(logs) - logs
+    rising = run - run[data.kernel_first]
+    base = pad(gammaln(data.kernel_start + rc) - gammaln(rc), 0.0)[data.kernel_row]
+    terms = (base + rising - rc_e * jnp.log1p(mu_e / rc_e) + c * (jnp.log(mu_e) - jnp.log(rc_e + mu_e))
+             + data.kernel_log)
+    top = jax.ops.segment_max(terms, data.kernel_row, num_segments=n + 1,
+                              indices_are_sorted=True)[:n]
+    photo = data.photo_mask > 0
+    top = jnp.where(photo, top, 0.0)
+    total = jax.ops.segment_sum(jnp.exp(terms - pad(top, 0.0)[data.kernel_row]), data.kernel_row,
+                                num_segments=n + 1, indices_are_sorted=True)[:n]
+    return top + jnp.log(jnp.where(photo, total, 1.0))
+
+
+# Crossing counts summed over for the photo counts' means (reports and checks, not the fit).
+_MOMENT_GRID = 1024
+
+
+def expected_observed_moments(u, data: ObservationData):
+    """Mean and variance of each observation's radial count at the nominal speed (N,), (N,):
+    ``k V*^beta`` and ``m + m^2 / dispersion`` for hand counts; for photo counts, those of the
+    visible lines, summed over the crossings' negative binomial on c = 0..1023 (the kernel's
+    mean and variance, :func:`visible_count` and ``c Q``, given each c)."""
+    th = to_natural(u)
+    log_nbar = jnp.log(th["k"]) + th["beta"] * jnp.log(data.v_star)
+    nbar = jnp.exp(log_nbar)
+    hand_var = nbar + nbar**2 / th["dispersion"]
+    mean_table, second_table = branch_growth_moments(th["branch_prob"], th["branch_decay"])
+    mu, rc = _photo_crossing_law(th, data, log_nbar, mean_table, second_table, 0.0)
+    mu, rc = mu[:, None], rc[:, None]
+    c = jnp.arange(_MOMENT_GRID, dtype=nbar.dtype)[None, :]
+    log_nb = (gammaln(c + rc) - gammaln(rc) - gammaln(c + 1.0) - rc * jnp.log1p(mu / rc)
+              + c * (jnp.log(mu) - jnp.log(rc + mu)))
+    w = jnp.exp(log_nb)
+    crowded = data.crowd_mask[:, None] > 0
+    dc = jnp.where(crowded, data.crowd_delta[:, None], 0.0)
+    sc = jnp.where(crowded, data.crowd_sigma[:, None], 0.0)
+    a = jnp.where(c <= 1, c, visible_count(c, dc, sc))
+    t = jnp.where(c <= 1, 0.0, c * merge_variance(c * dc, c * sc))
+    mean = jnp.sum(w * a, axis=1)
+    var = jnp.sum(w * (a**2 + t), axis=1) - mean**2
+    photo = data.photo_mask > 0
+    return jnp.where(photo, mean, nbar), jnp.where(photo, var, hand_var)
 
 
 def expected_observed_count(u, data: ObservationData):
     """Mean of each observation's radial count at the nominal speed (N,): ``k V*^beta`` for
-    hand counts, the visible lines of the measurement model for photo counts."""
-    th = to_natural(u)
-    log_mean = jnp.log(th["k"]) + th["beta"] * jnp.log(data.v_star)
-    return jnp.exp(_observed_log_mean(log_mean, th, data))
+    hand counts, the mean visible lines of the measurement model for photo counts."""
+    return expected_observed_moments(u, data)[0]
 
 
 expected_observed_count_jit = jax.jit(expected_observed_count)
+expected_observed_moments_jit = jax.jit(expected_observed_moments)
 
 
-def _radial_log_lik(th, data: ObservationData, table=None):
+def _radial_log_lik(th, data: ObservationData):
     """log P(n_radial) per observation, the speed integrated out by Gauss-Hermite quadrature.
 
     The negative binomial of :func:`glassfrac.physics.count_log_pmf`, split into the part that
@@ -585,7 +882,6 @@ def _radial_log_lik(th, data: ObservationData, table=None):
     coeff = gammaln(n + r) - gammaln(r) - gammaln(n + 1.0)
     scale = jnp.exp(jnp.sqrt(2.0) * data.log_speed_sigma[:, None] * _GH_X[None, :])
     log_mean = jnp.log(th["k"]) + th["beta"] * jnp.log(data.v_star[:, None] * scale)
-    log_mean = _observed_log_mean(log_mean, th, data, table)
     log_r_m = jnp.logaddexp(jnp.log(r), log_mean)  # log(r + m)
     nodes = r * (jnp.log(r) - log_r_m) + n[:, None] * (log_mean - log_r_m)
     log_w = jnp.log(_GH_W / math.sqrt(math.pi))[None, :]
@@ -596,13 +892,19 @@ def pointwise(u, data: ObservationData) -> dict[str, jax.Array]:
     """Log-likelihood contributions per observation, by kind (for residuals and diagnostics)."""
     th = to_natural(u)
     # The branching table serves the photo counts and the crossing profiles.
-    table = expected_branch_growth(th["branch_prob"], th["branch_decay"])
-    # Radial counts, speed integrated out by Gauss-Hermite quadrature.
-    radial = jnp.where(data.radial_mask > 0, _radial_log_lik(th, data, table), 0.0)
+    table, second = branch_growth_moments(th["branch_prob"], th["branch_decay"])
+    # Radial counts, speed integrated out by Gauss-Hermite quadrature: hand counts (and photo
+    # counts without scale or width) negative binomial around n-bar, photo counts through
+    # the measurement model.
+    radial = jnp.where(data.radial_mask > 0, _radial_log_lik(th, data), 0.0)
+    if data.has_photo:
+        radial = jnp.where(data.photo_mask > 0, _photo_log_lik(th, data, table, second), radial)
 
-    # Crossing profile increments.
+    # Crossing profile increments: cracks crossing radius rho (steps) have had ceil(rho) - 1
+    # branching chances (as for the photo counts), T(ceil(rho) - 1); averaged over a radius
+    # uncertain by +-1/2 step this is T interpolated at rho - 1/2.
     grid = jnp.arange(MAX_STEPS + 1, dtype=table.dtype)
-    growth = jnp.interp(data.cross_steps, grid, table)
+    growth = jnp.interp(jnp.maximum(data.cross_steps - 0.5, 0.0), grid, table)
     prev_growth = jnp.concatenate([growth[:, :1], growth[:, :-1]], axis=1)
     prev_count = jnp.concatenate([data.cross_count[:, :1], data.cross_count[:, :-1]], axis=1)
     valid = data.cross_mask > 0

@@ -23,7 +23,7 @@ from ._extract import ExtractionResult, extract
 from ._file import Calibration, make_record, summarise
 from ._fit import MapResult, Posterior, fit_map, sample_posterior
 from ._manifest import Manifest, ManifestRow, SkippedRow, read_manifest
-from ._model import (Observation, ObservationData, build_data, expected_observed_count_jit,
+from ._model import (Observation, ObservationData, build_data, expected_observed_moments_jit,
                      natural_values, pointwise_jit)
 
 __all__ = ["CalibrationRun", "calibrate", "calibrate_observations", "observations_from_rows",
@@ -101,14 +101,15 @@ def _residuals(observations: list[Observation], data: ObservationData, map_u) ->
     th = {k: float(v) for k, v in natural_values(map_u).items()}
     parts = {k: np.asarray(v) for k, v in pointwise_jit(jnp.asarray(map_u), data).items()}
     # The mean of what was counted: n-bar for hand counts, the visible lines for photo counts.
-    observed = np.asarray(expected_observed_count_jit(jnp.asarray(map_u), data))
-    photo_model = np.asarray(data.count_branch_mask) + np.asarray(data.crowd_mask) > 0
+    moments = expected_observed_moments_jit(jnp.asarray(map_u), data)
+    observed, observed_var = (np.asarray(x) for x in moments)
+    photo_model = np.asarray(data.photo_mask) > 0
     out = []
     for i, o in enumerate(observations):
         vs = float(data.v_star[i])
         law = th["k"] * vs ** th["beta"]
         mean = float(observed[i])
-        sd = math.sqrt(mean + mean**2 / th["dispersion"])
+        sd = math.sqrt(max(float(observed_var[i]), 1e-12))
         rec = {
             "row": o.row, "label": o.label, "photo": o.photo, "material": o.material_name,
             "thickness_m": o.thickness, "speed_m_s": o.speed, "speed_sigma_m_s": o.speed_sigma,
