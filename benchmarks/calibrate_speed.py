@@ -71,7 +71,7 @@ def main():
         "machine": f"{platform.machine()}, 2 cores shared, 24 GiB, noisy (other jobs running)",
         "n_observations": 100,
         "count_model": "photo counts (branching and crowding)" if args.photos else "hand counts",
-        "kernel_entries": int(data.kernel_log.shape[0]) if args.photos else None,
+        "kernel_entries": int(jax.numpy.isfinite(data.kernel_log).sum()) if args.photos else None,
         "map_first_call_with_compile_s": compile_s,
         "map_s_median": statistics.median(map_times),
         "map_s_all": map_times,

@@ -28,7 +28,9 @@ from glassfrac.calibrate._model import (
     merge_variance_table,
     pointwise,
     to_unconstrained,
+    _photo_crossing_law,
     visible_count,
+    visible_kernel,
     visible_moments_np,
     visible_pmf,
 )
@@ -163,6 +165,33 @@ def test_no_branching_no_crowding_gives_nbar_and_hand_counts_unchanged():
     lp = np.asarray(pointwise(u, data)["radial"])
     want = float(count_log_pmf(14, nbar[3], float(np.exp(to_unconstrained({})[2]))))
     assert lp[3] == pytest.approx(want, abs=1e-9)
+
+
+def test_photo_likelihood_chunked_reduction_matches_direct_sum():
+    # Crowded small circles (windows of many chunks) and a hand count: the chunked
+    # log-sum-exp of the likelihood against a direct sum over each row's window.
+    meas = {"count_radius_px": 30.0, "crack_width_px": 2.0}
+    obs = [_obs(i, n, measurement={**meas, "n_radial": n}, scale=5e-4, speed=8.0 + i,
+                speed_sigma=0.3) for i, n in enumerate([3, 12, 25, 40])]
+    obs.append(_obs(4, 9))
+    data = build_data(obs)
+    assert int(np.asarray(data.kernel_chunks).shape[1]) > 1  # some window spans chunks
+    u = jnp.asarray(to_unconstrained({"k": 3.0, "beta": 0.5, "dispersion": 12.0,
+                                      "branch_prob": 0.05}))
+    got = np.asarray(jax.jit(pointwise)(u, data)["radial"])[:5]
+    th = {name: float(v) for name, v in zip(PARAMETER_NAMES, np.asarray(
+        [np.exp(u[0]), np.exp(u[1]), np.exp(u[2]), 1 / (1 + np.exp(-u[3])), np.exp(u[4])]))}
+    mean_t, second_t = branch_growth_moments(th["branch_prob"], th["branch_decay"])
+    log_mean = np.log(th["k"]) + th["beta"] * np.log(np.asarray(data.v_star))
+    mu, rc = (np.asarray(x) for x in _photo_crossing_law(
+        th, data, jnp.asarray(log_mean), mean_t, second_t, data.log_speed_sigma))
+    for i, o in enumerate(obs[:4]):
+        lo, kern = visible_kernel(o.n_radial, float(data.crowd_delta[i]), float(data.crowd_sigma[i]))
+        c = lo + np.arange(kern.size)
+        terms = stats.nbinom.logpmf(c, rc[i], rc[i] / (rc[i] + mu[i])) + np.log(np.maximum(kern, 1e-300))
+        want = np.log(np.sum(np.exp(terms - terms.max()))) + terms.max()
+        assert got[i] == pytest.approx(want, rel=1e-9)
+    assert np.isfinite(got[4])
 
 
 def test_photo_counts_gradient_and_informs():

@@ -335,14 +335,17 @@ class ObservationData(eqx.Module):
     crowd_sigma: jax.Array  # (N,) sigma / C
     crowd_mask: jax.Array  # (N,) apply the crowding factor
     # The photo-count likelihood (module docstring): rows counted by the measurement model,
-    # and the kernel P(V = observed | C = c) over each row's window of crossing counts c,
-    # all rows' windows end to end (L entries, padded; padding belongs to row N).
+    # and the kernel P(V = observed | C = c) over each row's window of crossing counts c. The
+    # windows are cut into chunks of _KERNEL_CHUNK consecutive counts, one row of a dense
+    # (R, _KERNEL_CHUNK) table each (R padded to a multiple of 32; entries past a window's
+    # end have kernel_log = -inf); kernel_chunks lists each observation's chunks (index R:
+    # none).
     photo_mask: jax.Array  # (N,)
-    kernel_start: jax.Array  # (N,) first c of the row's window
-    kernel_row: jax.Array  # (L,) int, the row of each entry
-    kernel_first: jax.Array  # (L,) int, index of the entry that starts its row's window
-    kernel_c: jax.Array  # (L,) c
-    kernel_log: jax.Array  # (L,) log K(c) - log c!
+    kernel_start: jax.Array  # (R,) first c of the chunk
+    kernel_row: jax.Array  # (R,) int, the observation of each chunk
+    kernel_chunks: jax.Array  # (N, K) int, the chunks of each observation (R past its last)
+    kernel_c: jax.Array  # (R, _KERNEL_CHUNK) c
+    kernel_log: jax.Array  # (R, _KERNEL_CHUNK) log K(c) - log c!, -inf past the window
     # Whether any row has a photo count (without, the photo term is skipped).
     has_photo: bool = eqx.field(static=True, default=False)
 
@@ -430,23 +433,34 @@ def build_data(observations: list[Observation], *, pad_to: int | None = None) ->
             rc[i] = o.n_rings
             rcm[i] = 1.0
         reach[i] = math.log(o.reach / o.ring_r0)
-    # Windows end to end, padded to a multiple of 256 entries (shared compilations).
-    k_start = np.zeros(n)
-    k_row, k_first, k_c, k_log = [], [], [], []
+    # Windows cut into chunks, the rows of a dense table: fixed shapes that vmap over walkers
+    # reduces along an axis, with little padding however the windows' widths vary.
+    W = _KERNEL_CHUNK
+    ch_start, ch_row, ch_log = [], [], []
+    per_row: list[list[int]] = [[] for _ in range(n)]
     for i, k in enumerate(kernels):
         if k is not None:
-            k_start[i] = k[0]
-            c = k[0] + np.arange(len(k[1]), dtype=float)
-            k_first += [len(k_row)] * len(c)
-            k_row += [i] * len(c)
-            k_c.append(c)
-            k_log.append(np.log(np.maximum(k[1], 1e-300)).clip(_NO_KERNEL, 0.0) - gammaln_np(c + 1.0))
-    size = len(k_row)
-    L = max(-(-size // 256) * 256, 256) if size else 1
-    k_row = np.array(k_row + [n] * (L - size), dtype=np.int32)
-    k_first = np.array(k_first + [size] * (L - size), dtype=np.int32)
-    k_c = np.concatenate(k_c + [np.zeros(L - size)])
-    k_log = np.concatenate(k_log + [np.full(L - size, _NO_KERNEL)])
+            lo, kern = k
+            log_k = np.log(np.maximum(kern, 1e-300)).clip(_NO_KERNEL, 0.0)
+            for j in range(0, len(kern), W):
+                part = log_k[j:j + W]
+                c = lo + j + np.arange(len(part), dtype=float)
+                row = np.full(W, -np.inf)
+                row[:len(part)] = part - gammaln_np(c + 1.0)
+                per_row[i].append(len(ch_row))
+                ch_start.append(float(lo + j))
+                ch_row.append(i)
+                ch_log.append(row)
+    R = max(-(-len(ch_row) // 32) * 32, 32)
+    K = max(max(len(x) for x in per_row), 1)
+    pad = R - len(ch_row)
+    k_start = np.array(ch_start + [0.0] * pad)
+    k_row = np.array(ch_row + [0] * pad, dtype=np.int32)
+    k_log = np.concatenate([np.array(ch_log).reshape(-1, W), np.full((pad, W), -np.inf)])
+    k_c = k_start[:, None] + np.arange(W, dtype=float)[None, :]
+    k_chunks = np.full((n, K), R, dtype=np.int32)
+    for i, x in enumerate(per_row):
+        k_chunks[i, :len(x)] = x
     f = jnp.asarray
     return ObservationData(
         v_star=f(vs), log_speed_sigma=f(sig), n_radial=f(nr), radial_mask=f(rmask),
@@ -455,7 +469,7 @@ def build_data(observations: list[Observation], *, pad_to: int | None = None) ->
         ring_log_reach=f(reach), count_steps=f(c_index), count_branch_mask=f(c_branch),
         crowd_delta=f(c_delta), crowd_sigma=f(c_sigma), crowd_mask=f(c_mask),
         photo_mask=f(p_mask), kernel_start=f(k_start), kernel_row=f(k_row),
-        kernel_first=f(np.minimum(k_first, L - 1)), kernel_c=f(k_c), kernel_log=f(k_log),
+        kernel_chunks=f(k_chunks), kernel_c=f(k_c), kernel_log=f(k_log),
         has_photo=bool(p_mask.any()),
     )
 
@@ -605,6 +619,8 @@ _KERNEL_CUT = 1e-6
 # Crossing counts for which the kernel is evaluated, and the widest window kept per row.
 _KERNEL_MAX_C = 2048
 _KERNEL_MAX_WIDTH = 256
+# Crossing counts per chunk of a window in the likelihood's table (ObservationData).
+_KERNEL_CHUNK = 32
 # Smallest sd of the discretised normal in the kernel: its mean is then within 0.002 of the
 # target and its variance within 0.3 % of b^2 + 1/12 (Poisson summation).
 _KERNEL_B0 = 0.5
@@ -802,29 +818,33 @@ def _photo_crossing_law(th, data: ObservationData, log_mean, mean_table, second_
 def _photo_log_lik(th, data: ObservationData, mean_table, second_table):
     """log P(observed visible count) of each photo count (N,): the crossings' negative
     binomial (:func:`_photo_crossing_law`) pushed through the kernel P(V = v | C = c) stored
-    with the data, ``log sum_c NB(c) K(c)`` over each row's window (all windows end to end:
-    the cost is the total window length, one log and one exp per entry)."""
+    with the data, ``log sum_c NB(c) K(c)`` over each row's window. The windows are stored
+    in chunks (rows of a dense table, see :class:`ObservationData`): a log-sum-exp along
+    each chunk, then one over each observation's chunks; one log and one exp per entry,
+    everything else per chunk."""
     log_mean = jnp.log(th["k"]) + th["beta"] * jnp.log(data.v_star)
     mu, rc = _photo_crossing_law(th, data, log_mean, mean_table, second_table,
                                  data.log_speed_sigma)  # (N,)
-    n = mu.shape[0]
-    pad = lambda x, v: jnp.concatenate([x, jnp.full((1,), v, x.dtype)])  # noqa: E731
-    mu_e, rc_e = pad(mu, 1.0)[data.kernel_row], pad(rc, 1.0)[data.kernel_row]
-    c = data.kernel_c
-    # log Gamma(c + r) - log Gamma(r): one log-gamma at the window's start, then the sum of
-    # log(c' + r) for c' from the start to c - 1 (a running sum, reset per window).
-    logs = jnp.log(c + rc_e)
-    run = jnp.cumsum(logs) - logs
-    rising = run - run[data.kernel_first]
-    base = pad(gammaln(data.kernel_start + rc) - gammaln(rc), 0.0)[data.kernel_row]
-    terms = (base + rising - rc_e * jnp.log1p(mu_e / rc_e) + c * (jnp.log(mu_e) - jnp.log(rc_e + mu_e))
-             + data.kernel_log)
-    top = jax.ops.segment_max(terms, data.kernel_row, num_segments=n + 1,
-                              indices_are_sorted=True)[:n]
+    mu_ch, rc_ch = mu[data.kernel_row], rc[data.kernel_row]  # (R,)
+    c = data.kernel_c  # (R, W)
+    # log Gamma(c + r) - log Gamma(r): one log-gamma at the chunk's start, then the sum of
+    # log(c' + r) for c' from the start to c - 1 (a running sum along the chunk).
+    logs = jnp.log(c + rc_ch[:, None])
+    rising = jnp.cumsum(logs, axis=1) - logs
+    # The terms that do not depend on c, once per chunk.
+    base = gammaln(data.kernel_start + rc_ch) - gammaln(rc_ch) - rc_ch * jnp.log1p(mu_ch / rc_ch)
+    slope = jnp.log(mu_ch) - jnp.log(rc_ch + mu_ch)
+    terms = base[:, None] + rising + c * slope[:, None] + data.kernel_log
+    # Log-sum-exp shifts: any finite value gives the same sum, so no gradient through them.
+    top_ch = jax.lax.stop_gradient(jnp.max(terms, axis=1))
+    top_ch = jnp.where(top_ch > -jnp.inf, top_ch, 0.0)
+    sum_ch = jnp.sum(jnp.exp(terms - top_ch[:, None]), axis=1)  # (R,)
+    top_ch = jnp.concatenate([top_ch, jnp.full((1,), -jnp.inf, top_ch.dtype)])
+    sum_ch = jnp.concatenate([sum_ch, jnp.zeros((1,), sum_ch.dtype)])
+    tops, sums = top_ch[data.kernel_chunks], sum_ch[data.kernel_chunks]  # (N, K)
     photo = data.photo_mask > 0
-    top = jnp.where(photo, top, 0.0)
-    total = jax.ops.segment_sum(jnp.exp(terms - pad(top, 0.0)[data.kernel_row]), data.kernel_row,
-                                num_segments=n + 1, indices_are_sorted=True)[:n]
+    top = jnp.where(photo, jnp.max(tops, axis=1), 0.0)
+    total = jnp.sum(sums * jnp.exp(tops - top[:, None]), axis=1)
     return top + jnp.log(jnp.where(photo, total, 1.0))
 
 
