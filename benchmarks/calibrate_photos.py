@@ -10,6 +10,9 @@ Three fits, to tell the model from the measurement:
 * ``photos``: the counts the photo analysis extracted (the real pipeline: each photo count is
   modelled as the visible lines on the analysis's counting circle, with branching and
   crowding; glassfrac.calibrate._model);
+* ``photos_given_centres``: the same with the impact centres in the manifest (center_x,
+  center_y), as a user who clicked them would give: the photos of a single crack, which an
+  automatic centre cannot tell from no star, then count 1 instead of being left out;
 * ``render_truth``: the render's true visible crossings of its counting circle
   (glassfrac.photo.synth.truth_crossings: what a perfect analysis would report), given to the
   model as photo measurements (count radius, mean drawn crack width, pixel scale);
@@ -17,10 +20,12 @@ Three fits, to tell the model from the measurement:
   radials (the model before the measurement model; shows what it corrects);
 * ``pattern_truth``: the generated patterns' radial counts (what the law drew).
 
-    .venv/bin/python benchmarks/calibrate_photos.py [--n 48] [--size 500] [--level easy]
+    .venv/bin/python benchmarks/calibrate_photos.py [--n 60] [--seed 0] [--size 1000] [--level easy]
         [--materials soda-lime,pmma]
 
-Writes benchmarks/results/calibrate_photos.json. Machine: 2 cores shared, 24 GiB, noisy.
+Writes benchmarks/results/calibrate_photos-seed<N>.json (one file per seed: the recovery of one
+set of photos depends on its draw, so it is quoted over several). Machine: 2 cores shared,
+24 GiB, noisy.
 """
 
 from __future__ import annotations
@@ -97,8 +102,10 @@ def _check(run) -> dict:
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--n", type=int, default=48)
-    ap.add_argument("--size", type=int, default=500)
+    ap.add_argument("--n", type=int, default=60)
+    # 1000 px: at 500 px the cracks of the high-count breaks (50 radials) crowd into each
+    # other on the counting circle and the analysis over-counts by half on average.
+    ap.add_argument("--size", type=int, default=1000)
     ap.add_argument("--level", default="easy")
     ap.add_argument("--walkers", type=int, default=32)
     ap.add_argument("--steps", type=int, default=3000)
@@ -117,6 +124,11 @@ def main():
                                        thicknesses=(2e-3, 10e-3))
         render_s = time.perf_counter() - t
         write_manifest(rows, d / "photos.csv")
+        # The same photos with the impact centres given (as a user who clicked them would):
+        # single-crack photos then count as 1 instead of being left out as no star.
+        write_manifest([{**r, "center_x": f"{tr['center_xy'][0]:.1f}",
+                         "center_y": f"{tr['center_xy'][1]:.1f}"} for r, tr in zip(rows, truths)],
+                       d / "photos_given_centres.csv")
         fits = {}
         timings = {"render_s": render_s}
         for label, column in (("render_truth_as_radials", "n_radial_photo"),
@@ -130,7 +142,8 @@ def main():
                                       "count_radius_px": tr["count_radius_px"],
                                       "crack_width_px": tr["crack_width_px"]})
                       for r, tr in zip(photo_rows, truths)]
-        for label in ("photos", "render_truth", "render_truth_as_radials", "pattern_truth"):
+        for label in ("photos", "photos_given_centres", "render_truth", "render_truth_as_radials",
+                      "pattern_truth"):
             t = time.perf_counter()
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", ChainTooShortWarning)
@@ -180,7 +193,7 @@ def main():
         "note": "machine: 2 cores shared with other jobs, 24 GiB, noisy",
     }
     print(json.dumps(figures, indent=2))
-    write_results("calibrate_photos", figures)
+    write_results(f"calibrate_photos-seed{args.seed}", figures)
 
 
 if __name__ == "__main__":

@@ -44,7 +44,9 @@ SEED0 = 7_450_000
 # never run before (the round-4 figures came from 7340000 on). Round 5b (cracks drawn at the
 # level's width instead of about twice it, slanted radial openings, tracks joined across a
 # ring, the dev set 962000-962059) was measured on the same held-out seeds, which were not
-# used to choose any setting. Seeds 930000-930029 were the dev set of rework 4 (ridge-crest counting);
+# used to choose any setting. Round 6 (the ridge's two-sided test on a less smoothed image,
+# ring votes for the centre) was chosen on the same dev set and the calibration recovery set
+# (benchmarks/calibrate_photos.py, seed 1), and measured on the same held-out seeds. Seeds 930000-930029 were the dev set of rework 4 (ridge-crest counting);
 # 920000-920029 were used in rework 3 (dev set), 900000-900039 while
 # reworking the counting (rework 2); earlier
 # development used 0-99, 1000-1099 and 5000-5099.

@@ -413,3 +413,47 @@ def test_branching_index_rule_against_generator():
     np.testing.assert_allclose(new, table[np.ceil(rhos).astype(int) - 1], rtol=1e-12)
     assert np.abs(seen / new - 1).max() < 0.04, seen / new
     assert np.mean(seen / old) < np.mean(seen / new) - 0.03, (seen / old, seen / new)
+
+
+def test_profile_points_leave_out_crowded_circles_and_dips():
+    from glassfrac.calibrate._model import PROFILE_MAX_MERGED, _profile_points
+
+    scale = 1e-4  # m per px
+    # 40 crossings 2 cm out (1257 px of circle, 31 px apart) with 9 px merge distance: crowded.
+    # Further out they spread; 11 then 12 is a dip of one crossing and its recovery.
+    prof = [(0.02, 40.0), (0.10, 12.0), (0.12, 11.0), (0.14, 12.0), (0.16, 13.0)]
+    o = _obs(0, 12, measurement={"n_radial": 12, "count_radius_px": 300.0, "crack_width_px": 8.0},
+             scale=scale)
+    o.crossings = prof
+    kept = _profile_points(o)
+    assert [r for r, _ in kept] == [0.10, 0.12, 0.14, 0.16]
+    assert [c for _, c in kept] == [12.0, 12.0, 12.0, 13.0]
+    # The rule is the merge table's, with the walk's sideways spread: the first circle is far
+    # beyond the limit.
+    per = 40 / (2 * math.pi * 0.02)
+    sigma = lateral_sd_steps(0.02 / STEP, o.curviness, o.jaggedness) * STEP
+    assert float(merge_probability(per * 9 * scale, per * sigma)) > 3 * PROFILE_MAX_MERGED
+    # Without a crack width (hand data) nothing is left out, the dips are still raised.
+    o.measurement = None
+    assert [c for _, c in _profile_points(o)] == [40.0, 40.0, 40.0, 40.0, 40.0]
+
+
+def test_found_centre_counts_are_truncated_below_two():
+    # A photo whose centre the analysis found reports a count only from 2 cracks on: its law
+    # is the crossings' law conditioned on C >= 2. With no branching or crowding (1 px merge
+    # distance, no scale) C is the radials' negative binomial, so the two terms differ by
+    # log P(C >= 2) exactly; a given centre (or an older record without the flag) is not.
+    meas = {"n_radial": 3, "count_radius_px": 400.0, "crack_width_px": 0.0}
+    obs = [_obs(i, 3, measurement={**meas, **extra}, speed=0.3)
+           for i, extra in enumerate([{"center_given": False}, {"center_given": True}, {}])]
+    data = build_data(obs)
+    assert np.asarray(data.found_mask)[:3].tolist() == [1, 0, 0]
+    u = jnp.asarray(to_unconstrained({"k": 2.1, "beta": 0.45, "branch_prob": 1e-12}))
+    lp = np.asarray(pointwise(u, data)["radial"])[:3]
+    nbar = 2.1 * float(data.v_star[0]) ** 0.45
+    r = float(np.exp(to_unconstrained({})[2]))
+    tail = stats.nbinom.sf(1, r, r / (r + nbar))
+    assert 0.3 < tail < 0.99  # a few-crack break, where it matters
+    assert lp[1] == pytest.approx(float(count_log_pmf(3, nbar, r)), abs=1e-6)
+    assert lp[0] - lp[1] == pytest.approx(-math.log(tail), rel=1e-6)
+    assert lp[2] == pytest.approx(lp[1], abs=1e-12)

@@ -132,3 +132,23 @@ def test_crests_keep_crowded_cracks_apart():
     # The two crowded ones are found where they are, not merged into one between them.
     got = np.sort(np.mod(found, 2 * np.pi))
     assert np.min(np.abs(got[:, None] - np.array(angles)[None]), axis=0).max() < 0.05
+
+
+def test_ring_rich_break_is_located_by_its_rings():
+    # Few radials and complete rings (a PMMA-like break): the ring normals point at the impact
+    # too (without them the centre lands over 100 px off on these photos).
+    pat = handmade_star(2, n_radial=4, n_rings=4, ring_radius=0.1, ring_growth=1.5,
+                        ring_completeness=1.0)
+    img, truth = render_photo(pat, seed=22, level="easy", size=(480, 640))
+    m = analyze(img)
+    assert m.found, m.reason
+    assert np.hypot(*(np.subtract(m.center_xy, truth["center_xy"]))) < 5
+    assert m.n_radial == truth["n_radial"] == 4
+    assert m.n_rings >= 3
+
+
+def test_single_crack_counts_from_a_given_centre():
+    pat = handmade_star(1, n_radial=1, n_rings=0)
+    img, truth = render_photo(pat, seed=5, level="easy", size=(480, 640))
+    m = analyze(img, center=truth["center_xy"])
+    assert m.found and m.n_radial == truth["n_radial"] == 1

@@ -66,7 +66,9 @@ def test_a_photo_of_light_cracks_gets_a_light_only_crack_map():
                               size=(360, 480))
         g, _ = working_gray(to_gray(img))
         cm = crack_map(g)
-        share = float((cm.polarity[cm.mask] > 0).mean())
-        assert share > 0.99 or share < 0.01, share
-        signs.append(share > 0.5)
+        # One polarity only (pixels the mask's closing added have none).
+        light = int((cm.polarity[cm.mask] > 0).sum())
+        dark = int((cm.polarity[cm.mask] < 0).sum())
+        assert min(light, dark) == 0 and max(light, dark) > 0.95 * cm.mask.sum(), (light, dark)
+        signs.append(light > dark)
     assert any(signs) and not all(signs)  # both kinds were drawn

@@ -94,7 +94,8 @@ Likelihood, one term per kind of data (each observation contributes what it has)
   radius of rho steps (as for the photo counts); the increments of the observed
   profile between successive radii are Poisson with mean ``c(r_prev) (T(s)/T(s_prev) - 1)``
   (branching is Markov in the current count, so increments are close to independent). The
-  profile's crossings are counted as they show, without the crowding model of the counts.
+  profile has no crowding model: its crowded circles are left out and each count is raised
+  to the largest inside it (:func:`_profile_points`).
 * ring radii: ``log r_i ~ Normal(log(ring_scale r0_phys) + i log(ring_growth), ring_scatter)``
   for the i-th ring from the centre, r0_phys the physics default of :func:`glassfrac.params.pattern_params`.
 * ring counts without radii: Poisson around the number of rings ``r0 g^i`` inside the reach,
@@ -346,6 +347,10 @@ class ObservationData(eqx.Module):
     kernel_chunks: jax.Array  # (N, K) int, the chunks of each observation (R past its last)
     kernel_c: jax.Array  # (R, _KERNEL_CHUNK) c
     kernel_log: jax.Array  # (R, _KERNEL_CHUNK) log K(c) - log c!, -inf past the window
+    # Photo counts whose centre the analysis found itself: such a photo reports a count only
+    # when at least 2 cracks leave the centre (glassfrac.photo's MIN_FOUND_RADIALS; else "no
+    # star"), so the count's law is truncated below 2 (see _photo_log_lik).
+    found_mask: jax.Array  # (N,)
     # Whether any row has a photo count (without, the photo term is skipped).
     has_photo: bool = eqx.field(static=True, default=False)
 
@@ -407,6 +412,7 @@ def build_data(observations: list[Observation], *, pad_to: int | None = None) ->
     c_sigma = np.zeros(n)
     c_mask = np.zeros(n)
     p_mask = np.zeros(n)
+    found = np.zeros(n)
     kernels: list[tuple[int, np.ndarray] | None] = [None] * n
     for i, o in enumerate(observations):
         photo = _photo_count_terms(o)
@@ -414,13 +420,14 @@ def build_data(observations: list[Observation], *, pad_to: int | None = None) ->
             c_index[i], c_branch[i], c_delta[i], c_sigma[i], c_mask[i] = photo
             if c_branch[i] > 0 or c_mask[i] > 0:
                 p_mask[i] = 1.0
+                found[i] = 0.0 if o.measurement.get("center_given", True) else 1.0
                 kernels[i] = visible_kernel(int(o.n_radial), c_delta[i], c_sigma[i])
         vs[i] = float(v_star(o.material, o.thickness, o.speed))
         sig[i] = math.log1p(o.speed_sigma / o.speed) if o.speed_sigma > 0 else 0.0
         if o.n_radial is not None:
             nr[i] = o.n_radial
             rmask[i] = 1.0
-        prof = sorted(o.crossings)
+        prof = _profile_points(o)
         for j, (r, c) in enumerate(prof):
             cs[i, j] = r / o.step
             cc[i, j] = c
@@ -468,7 +475,7 @@ def build_data(observations: list[Observation], *, pad_to: int | None = None) ->
         ring_index=f(ri), ring_mask=f(rm), ring_count=f(rc), ring_count_mask=f(rcm),
         ring_log_reach=f(reach), count_steps=f(c_index), count_branch_mask=f(c_branch),
         crowd_delta=f(c_delta), crowd_sigma=f(c_sigma), crowd_mask=f(c_mask),
-        photo_mask=f(p_mask), kernel_start=f(k_start), kernel_row=f(k_row),
+        photo_mask=f(p_mask), found_mask=f(found), kernel_start=f(k_start), kernel_row=f(k_row),
         kernel_chunks=f(k_chunks), kernel_c=f(k_c), kernel_log=f(k_log),
         has_photo=bool(p_mask.any()),
     )
@@ -514,6 +521,39 @@ def _photo_count_terms(o: Observation):
         return index, branch, 0.0, 0.0, 0.0
     delta = _positive(o, "crack_width_px", width, allow_zero=True) + 1.0
     return index, branch, delta / circumference, sigma_px / circumference, 1.0
+
+
+# A photo's crossing profile is read where its circles are not crowded: where more than this
+# share of the neighbouring crossings are closer than the merge distance (merge table), cracks
+# that thin out outwards would pass for branching (the profile has no crowding model).
+PROFILE_MAX_MERGED = 0.03
+
+
+def _profile_points(o: Observation) -> list[tuple[float, float]]:
+    """The crossing profile of an observation as the model reads it: sorted by radius, the
+    crowded circles of a photo (more than PROFILE_MAX_MERGED of the gaps below the merge
+    distance, when the analysis gave its crack width and the photo its scale) left out, and
+    each count raised to the largest one inside it. Cracks only multiply outwards in the
+    model, so a circle that shows fewer crossings than one inside it has missed some (a faint
+    stretch, a crack ending, the photo's edge): read literally, every such dip and recovery
+    would count as new branches."""
+    prof = sorted(o.crossings)
+    width = o.measurement.get("crack_width_px") if o.measurement else None
+    if prof and width is not None and o.pixel_scale:
+        delta = (float(width) + 1.0) * float(o.pixel_scale)
+        table = merge_probability_table()[2]
+        kept = []
+        for r, c in prof:
+            sigma = lateral_sd_steps(r / o.step, o.curviness, o.jaggedness) * o.step
+            per = c / (2.0 * math.pi * r)
+            if float(_table_lookup_np(table, per * delta, per * sigma)) <= PROFILE_MAX_MERGED:
+                kept.append((r, c))
+        prof = kept
+    out, top = [], 0.0
+    for r, c in prof:
+        top = max(top, float(c))
+        out.append((r, top))
+    return out
 
 
 def lateral_sd_steps(rho: float, curviness: float, jaggedness: float) -> float:
@@ -845,7 +885,16 @@ def _photo_log_lik(th, data: ObservationData, mean_table, second_table):
     photo = data.photo_mask > 0
     top = jnp.where(photo, jnp.max(tops, axis=1), 0.0)
     total = jnp.sum(sums * jnp.exp(tops - top[:, None]), axis=1)
-    return top + jnp.log(jnp.where(photo, total, 1.0))
+    log_p = top + jnp.log(jnp.where(photo, total, 1.0))
+    # A found centre needs 2 cracks leaving it (MIN_FOUND_RADIALS): the photos that show fewer
+    # are left out as "no star", so the others' law is conditioned on V >= 2, with
+    # P(V <= 1) = P(C <= 1) (no crossing shows no line and one shows one; two or more
+    # crossings showing one line need them all merged, negligible on the few-crack circles
+    # where this matters). Without it the lowest counts drop out and k comes out high.
+    log_q = rc * jnp.log(rc / (rc + mu))  # log P(C = 0)
+    p_low = jnp.exp(log_q) * (1.0 + rc * mu / (rc + mu))  # P(C <= 1)
+    floor = jnp.log1p(-jnp.clip(p_low, 0.0, 1.0 - 1e-12))
+    return log_p - jnp.where(photo & (data.found_mask > 0), floor, 0.0)
 
 
 # Crossing counts summed over for the photo counts' means (reports and checks, not the fit).

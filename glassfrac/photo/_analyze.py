@@ -21,6 +21,11 @@ from ._load import load_image, to_gray
 
 __all__ = ["Measurement", "analyze"]
 
+# Cracks that must leave a centre the analysis found itself for a star to be reported: one
+# crack from a found point is no evidence of an impact (any point on a crack line gets it).
+# The calibration's photo-count law is truncated accordingly (glassfrac.calibrate._model).
+MIN_FOUND_RADIALS = 2
+
 
 @dataclasses.dataclass
 class Measurement:
@@ -168,10 +173,16 @@ def analyze(
     m.crossings = [(r / scale, n) for r, n in counts.profile]
     m.count_radius_px = float(counts.count_radius) / scale
     m.crack_width_px = _crack_width(cm) / scale
+    if center is None and counts.ring_radii:
+        # Rings found around it: the crack pixels that circle the centre support it too (a
+        # break with few radials and many rings, as in PMMA). Without rings, a round object
+        # of the scene would.
+        m.center_support = max(m.center_support, c.ring_support)
     if center is None and m.center_support is not None and m.center_support < 0.22:
         m.reason = (
             f"the crack pieces do not converge on one point (only {100 * m.center_support:.0f}% "
-            "point at the best centre): no star pattern found; give --center to count anyway"
+            "point at or circle the best centre): no star pattern found; give --center to count "
+            "anyway"
         )
         return _done(m, t0)
     if counts.valid_fraction < 0.6:
@@ -180,8 +191,12 @@ def analyze(
             "photo: the impact is too close to the edge to count the radials"
         )
         return _done(m, t0)
-    if counts.n_radial < 2:
+    # One crack from a given centre is a count (a slow hit on a tough pane can leave a
+    # single radial).
+    if counts.n_radial < (1 if center is not None else MIN_FOUND_RADIALS):
         m.reason = (
+            "no cracks leave the given centre: check --center (x right, y down, photo px)"
+            if center is not None else
             f"only {counts.n_radial} crack(s) leave the centre: not a star pattern "
             "(give --center if the impact is known)"
         )
@@ -211,8 +226,8 @@ def analyze(
         )
     if m.center_support is not None and m.center_support < 0.45:
         m.warnings.append(
-            f"only {100 * m.center_support:.0f}% of the straight crack pieces point at the "
-            "centre: check it on the overlay, or give --center"
+            f"only {100 * m.center_support:.0f}% of the straight crack pieces point at (or "
+            "circle) the centre: check it on the overlay, or give --center"
         )
     return _done(m, t0)
 

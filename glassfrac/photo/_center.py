@@ -1,13 +1,15 @@
 """The impact centre of a star crack pattern: where the straight pieces of the cracks point.
 
 Radial cracks run away from the impact, so their line elements point at it, and they still
-do in an oblique view (a perspective maps lines through a point to lines through its image).
-Scene edges, text, boxes and ring arcs give line elements too, but they do not all point at one
-place. The score of a candidate centre is how sharply the skeleton's line elements (directions
-from the Hessian of the crack map) line up with the rays from it, counted per direction sector so that votes
-from all round beat as many from one line; the best candidate of a grid
-is refined around itself. :func:`segments` gives the straight pieces (OpenCV's probabilistic
-Hough transform) that the overlay draws.
+do in an oblique view (a perspective maps lines through a point to lines through its image);
+ring cracks run across the rays, so their normals point at it (a break with few radials and
+many rings, as in PMMA, is located by its rings). Scene edges, text and boxes give line
+elements too, but they do not all point at one place. The score of a candidate centre is how
+sharply the skeleton's line elements (directions from the Hessian of the crack map) line up
+with the rays from it (or across them), counted per direction sector so that votes from all
+round beat as many from one line; the best candidate of a grid is refined around itself.
+:func:`segments` gives the straight pieces (OpenCV's probabilistic Hough transform) that the
+overlay draws.
 """
 
 from __future__ import annotations
@@ -20,18 +22,25 @@ import numpy as np
 __all__ = ["Center", "find_center"]
 
 N_SECTORS = 12  # direction sectors around a candidate centre (30 deg each)
+# Weight of the ring votes: a ring crack runs across the rays from the impact, so its line
+# elements vote for the centres on their normal. On the photos of ring-rich PMMA breaks (few
+# radials, many rings) of the calibration recovery set, the centre came within 10 px in 18 of
+# 20 with ring votes (weight 0.5 or 1) against 4 of 20 without; easy and medium dev photos
+# were unchanged, hard ones within 10 px 0.50 at 0.5 against 0.43 at 1 and without.
+RING_WEIGHT = 0.5
 
 
 @dataclasses.dataclass(frozen=True)
 class Center:
     """A centre at working resolution: ``xy`` [px], ``support`` (share of crack pixels that
     point at it within 18 deg), ``n_lines`` (crack pixels used), ``tolerance`` (final grid
-    step [px])."""
+    step [px]), ``ring_support`` (share that run across the rays from it within 18 deg)."""
 
     xy: tuple[float, float]
     support: float
     n_lines: int
     tolerance: float
+    ring_support: float = 0.0
 
 
 def segments(skeleton: np.ndarray) -> np.ndarray:
@@ -59,8 +68,9 @@ def find_center(
     """The point the crack line elements converge on, or None without enough crack pixels.
 
     Each skeleton pixel is a line element (its Hessian direction). A candidate centre scores
-    ``cos(angle)**8`` between each element and the ray from the candidate to it, so only
-    precise alignment counts; the votes are summed per 30 deg sector around the candidate and
+    ``cos(angle)**8 + RING_WEIGHT * sin(angle)**8`` between each element and the ray from the
+    candidate to it (along the ray: a radial; across it: a ring), so only precise alignment
+    counts; the votes are summed per 30 deg sector around the candidate and
     the sectors' square roots added, so that votes from many directions (an impact) beat as
     many from one line. A coarse grid over the photo is
     refined twice around its best cell.
@@ -88,7 +98,8 @@ def find_center(
             vy = y[None] - c[:, 1:]
             d2 = vx * vx + vy * vy
             cos2 = (vx * ux_ + vy * uy_) ** 2 / (d2 + np.float32(1e-6))
-            cos8 = (cos2 * cos2) ** 2
+            sin2 = np.float32(1.0) - cos2
+            cos8 = (cos2 * cos2) ** 2 + np.float32(RING_WEIGHT) * (sin2 * sin2) ** 2
             wgt = (d2 > r_min2) / (np.float32(1.0) + np.sqrt(d2) * inv)
             vote = wgt * cos8
             if not sectors:
@@ -120,7 +131,9 @@ def find_center(
     d = np.sqrt((v * v).sum(-1)) + 1e-6
     cos = np.abs((v * u).sum(-1)) / d
     far = d > r_min
-    # Support: the share of crack pixels aligned with the rays within 18 deg (a fifth of them
-    # are, for directions at random).
+    # Support: the share of crack pixels aligned with the rays within 18 deg; ring support:
+    # across them within 18 deg (a fifth of them either way, for directions at random).
     support = float((cos[far] > 0.95).mean()) if far.any() else 0.0
-    return Center((float(best[0]), float(best[1])), support, int(far.sum()), float(step))
+    ring_support = float((cos[far] < 0.31).mean()) if far.any() else 0.0
+    return Center((float(best[0]), float(best[1])), support, int(far.sum()), float(step),
+                  ring_support)

@@ -19,7 +19,8 @@ hides the radial's crest, are joined), a track must cross half the annulus (spec
 do not), and each track counts by its crossings on its inner half, so a crack that forks
 inside the annulus counts once while two that touch count
 twice; the interval comes from stricter and looser track lengths. The crossing profile n(r)
-counts crossings on circles further out; rings are radii where ring-direction pixels cover a
+counts crossings on circles further out (scaled up from the part of each circle inside the
+photo); rings are radii where ring-direction pixels cover a
 good part of a turn, read with a tolerance that grows with the radius (oblique views).
 """
 
@@ -220,7 +221,8 @@ def count_cracks(
         if ok.mean() < 0.5:
             break
         n, _ = _runs(radial_b[yi, xi] & ok, max_run)
-        profile.append((float(r), int(n)))
+        # Scaled up from the part of the circle inside the photo, as the radial count is.
+        profile.append((float(r), int(round(n / ok.mean()))))
 
     # --- rings ------------------------------------------------------------------------
     ring_radii = _rings(ring_d, cx, cy, crushed_radius, r_far)

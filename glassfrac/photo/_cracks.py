@@ -30,6 +30,14 @@ MAX_SIDE = 1024
 # drawn with one polarity, were at or beyond 0.88 / 0.12 but for one; medium ones spread).
 FINE_MAX = 1.8
 SINGLE_POLARITY = 0.9
+# The two-sided test of a ridge (see _two_sided) reads an image smoothed at TWO_SIDED_SMOOTH
+# times the ridge scale, at these fractions of 2 scales to either side, the larger drop per
+# side. Smoothing at the full scale and reading 2 scales out, a thin crack 4 px from a wide
+# one lost its response: on that side the smoothed image only falls into the wide crack.
+# On the dev photos (given centre) this took the exact count from 0.88 to 0.90 on easy ones,
+# 0.60 to 0.63 on medium and 0.07 to 0.17 on hard ones.
+TWO_SIDED_AT = (0.5, 1.0)
+TWO_SIDED_SMOOTH = 0.5
 
 
 @dataclasses.dataclass
@@ -160,7 +168,7 @@ def crack_map(
         if texture is None:
             energy = (s * s * (np.abs(l1) + np.abs(l2))).astype(np.float32)
             texture = cv2.GaussianBlur(energy, (0, 0), 3.0 * s) / np.float32(high)
-        smooth = cv2.GaussianBlur(norm, (0, 0), s)
+        smooth = cv2.GaussianBlur(norm, (0, 0), TWO_SIDED_SMOOTH * s)
         s2 = s * s
         phi = 0.5 * np.arctan2(2.0 * hrc, hrr - hcc)  # eigenvector of l1 in (row, col)
         # A step edge curves as much as a ridge beside it; what tells them apart is the two
@@ -266,15 +274,22 @@ def _crest(ridge: np.ndarray, ux: np.ndarray, uy: np.ndarray) -> np.ndarray:
 
 def _two_sided(smooth, grid, oy, ox, sign: int) -> np.ndarray:
     """How evenly ``smooth`` falls off on both sides of each pixel, at the offsets ``oy, ox``
-    [px] across the line: min/max of the two drops (light ridges: ``sign`` +1, dark: -1), 0
-    where one side does not drop (a step edge), 1 for a symmetric ridge."""
+    [px] across the line (times each of TWO_SIDED_AT, the larger drop per side): min/max of
+    the two drops (light ridges: ``sign`` +1, dark: -1), 0 where one side does not drop (a
+    step edge), 1 for a symmetric ridge."""
     import cv2
 
     yy, xx = grid
-    a = cv2.remap(smooth, xx + ox, yy + oy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
-    b = cv2.remap(smooth, xx - ox, yy - oy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
-    da = sign * (smooth - a)
-    db = sign * (smooth - b)
+    da = db = None
+    for f in TWO_SIDED_AT:
+        a = cv2.remap(smooth, xx + f * ox, yy + f * oy, cv2.INTER_LINEAR,
+                      borderMode=cv2.BORDER_REFLECT)
+        b = cv2.remap(smooth, xx - f * ox, yy - f * oy, cv2.INTER_LINEAR,
+                      borderMode=cv2.BORDER_REFLECT)
+        a = sign * (smooth - a)
+        b = sign * (smooth - b)
+        da = a if da is None else np.maximum(da, a)
+        db = b if db is None else np.maximum(db, b)
     lo = np.minimum(da, db)
     hi = np.maximum(np.maximum(da, db), np.float32(1e-6))
     return np.clip(lo / hi, 0.0, 1.0).astype(np.float32)

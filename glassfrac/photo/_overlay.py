@@ -58,7 +58,7 @@ def render_overlay(measurement) -> np.ndarray:
             f"radials: {m.n_radial} (range {m.n_radial_interval[0]}-{m.n_radial_interval[1]})"
             f"   rings: {m.n_rings}",
             f"centre ({m.center_xy[0]:.0f}, {m.center_xy[1]:.0f}) px"
-            + ("" if m.center_support is None else f", {100 * m.center_support:.0f}% of cracks point at it")
+            + ("" if m.center_support is None else f", {100 * m.center_support:.0f}% of cracks point at or circle it")
             + ("  [given]" if m.center_given else ""),
         ]
     else:
