@@ -20,7 +20,7 @@ Three fits, to tell the model from the measurement:
   radials (the model before the measurement model; shows what it corrects);
 * ``pattern_truth``: the generated patterns' radial counts (what the law drew).
 
-    .venv/bin/python benchmarks/calibrate_photos.py [--n 60] [--seed 0] [--size 1000] [--level easy]
+    .venv/bin/python benchmarks/calibrate_photos.py [--n 160] [--seed 0] [--size 1000] [--level easy]
         [--materials soda-lime,pmma]
 
 Writes benchmarks/results/calibrate_photos-seed<N>.json (one file per seed: the recovery of one
@@ -102,7 +102,7 @@ def _check(run) -> dict:
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--n", type=int, default=60)
+    ap.add_argument("--n", type=int, default=160)
     # 1000 px: at 500 px the cracks of the high-count breaks (50 radials) crowd into each
     # other on the counting circle and the analysis over-counts by half on average.
     ap.add_argument("--size", type=int, default=1000)

@@ -3,7 +3,8 @@
 benchmarks/results/calibrate_speed.json (``--no-write``: print only).
 
 ``--photos``: the same counts as photo counts (counting circle of 40 px, crack width 2 px,
-0.5 mm/px, so the photo measurement model with branching and crowding is in the likelihood),
+0.5 mm/px, centres found by the analysis, so the photo measurement model with branching,
+crowding and the truncation below 2 is in the likelihood),
 for the cost of that model; the figures then go under ``photo_counts`` in the file. The law's
 counts taken as visible counts on so small a circle are far more crowded than real photos
 (kernel windows of about 80 crossing counts per row; the cost grows with their total).
@@ -48,7 +49,8 @@ def main():
     obs = [observation(_parse_row(r, i + 2, Path("."))) for i, r in enumerate(rows)]
     if args.photos:
         for o in obs:
-            o.measurement = {"n_radial": o.n_radial, "count_radius_px": 40.0, "crack_width_px": 2.0}
+            o.measurement = {"n_radial": o.n_radial, "count_radius_px": 40.0, "crack_width_px": 2.0,
+                             "center_given": False}
             o.pixel_scale = 5e-4
     data = build_data(obs)
     t = time.perf_counter()

@@ -152,3 +152,12 @@ def test_single_crack_counts_from_a_given_centre():
     img, truth = render_photo(pat, seed=5, level="easy", size=(480, 640))
     m = analyze(img, center=truth["center_xy"])
     assert m.found and m.n_radial == truth["n_radial"] == 1
+
+
+def test_crack_width_is_the_drawn_width(easy):
+    # The full width at half depth across the cracks, against the widths the renderer drew
+    # (the crack mask's width, used before, was about twice them).
+    img, truth = easy
+    m = analyze(img)
+    drawn = float(np.mean(truth["widths_px"]))
+    assert 0.6 * drawn < m.crack_width_px < 1.4 * drawn, (m.crack_width_px, drawn)

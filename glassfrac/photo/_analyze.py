@@ -32,8 +32,8 @@ class Measurement:
     """What :func:`analyze` measured; lengths in photo pixels (x right, y down).
 
     ``crossings`` is the crossing profile n(r) as ``[radius_px, count]`` pairs;
-    ``crack_width_px`` the median width of the cracks (twice the distance from their centre
-    lines to the edge of the crack map); ``count_radius_px`` the radius the radial count
+    ``crack_width_px`` the median width of the cracks (full width at half depth of their
+    profile across); ``count_radius_px`` the radius the radial count
     belongs to (just outside the crushed
     zone). Tempered-glass results (``fragments``, ``dicing``) are present when asked for. ``debug`` holds the
     working-resolution maps for the overlay and is not part of :meth:`to_dict`.
@@ -232,14 +232,47 @@ def analyze(
     return _done(m, t0)
 
 
-def _crack_width(cm) -> float:
-    """Median crack width [working px]: twice the distance from the skeleton to the edge of
-    the crack mask (what decides how close two cracks can come and still be told apart)."""
+def _crack_width(cm, samples: int = 400) -> float:
+    """Median crack width [working px]: the full width at half depth of the crack's profile
+    across it in the photo, at up to ``samples`` skeleton pixels (fixed seed), what decides
+    how close two cracks can come and still be told apart. (The crack mask is wider than the
+    ink, by the hysteresis threshold and the closing: on the easy dev photos its width was
+    about twice the drawn width, the half-depth width about 0.85 of it.)"""
     import cv2
 
-    dist = cv2.distanceTransform(cm.mask.astype(np.uint8), cv2.DIST_L2, 3)
-    on = dist[cm.skeleton]
-    return float(max(1.0, 2.0 * np.median(on) - 1.0)) if on.size else 1.0
+    ys, xs = np.nonzero(cm.skeleton)
+    if len(xs) == 0:
+        return 1.0
+    pick = np.random.default_rng(0).choice(len(xs), size=min(samples, len(xs)), replace=False)
+    ys, xs = ys[pick], xs[pick]
+    nx, ny = -cm.uy[ys, xs], cm.ux[ys, xs]  # across the crack
+    t = np.arange(-8.0, 8.01, 0.5, dtype=np.float32)
+    px = (xs[:, None] + t[None] * nx[:, None]).astype(np.float32)
+    py = (ys[:, None] + t[None] * ny[:, None]).astype(np.float32)
+    prof = cv2.remap(cm.gray, px, py, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    mid = len(t) // 2
+    # The glass beside the crack: the outer 2 px on each side.
+    base = np.median(np.concatenate([prof[:, :4], prof[:, -4:]], axis=1), axis=1)
+    sign = cm.polarity[ys, xs].astype(np.float32)
+    sign = np.where(sign == 0, np.sign(prof[:, mid] - base), sign)
+    depth = (prof - base[:, None]) * sign[:, None]  # positive inside the crack
+    top = mid - 2 + np.argmax(depth[:, mid - 2:mid + 3], axis=1)  # the skeleton is +-1 px off
+    peak = depth[np.arange(len(depth)), top]
+    widths = []
+    for i in np.nonzero(peak > 0.02)[0]:
+        row, half = depth[i], 0.5 * peak[i]
+        lo = hi = int(top[i])
+        while lo > 0 and row[lo - 1] >= half:
+            lo -= 1
+        while hi < len(row) - 1 and row[hi + 1] >= half:
+            hi += 1
+        if lo == 0 or hi == len(row) - 1:  # no edge within 8 px: not a line
+            continue
+        # Half-depth crossings interpolated between the samples (0.5 px apart).
+        f_lo = (row[lo] - half) / max(row[lo] - row[lo - 1], 1e-9)
+        f_hi = (row[hi] - half) / max(row[hi] - row[hi + 1], 1e-9)
+        widths.append(0.5 * (hi - lo + f_lo + f_hi))
+    return float(max(1.0, np.median(widths))) if widths else 1.0
 
 
 def _widest_visible_gap(counts, center, shape) -> float:
