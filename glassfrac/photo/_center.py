@@ -24,9 +24,10 @@ __all__ = ["Center", "find_center"]
 N_SECTORS = 12  # direction sectors around a candidate centre (30 deg each)
 # Weight of the ring votes: a ring crack runs across the rays from the impact, so its line
 # elements vote for the centres on their normal. On the photos of ring-rich PMMA breaks (few
-# radials, many rings) of the calibration recovery set, the centre came within 10 px in 18 of
-# 20 with ring votes (weight 0.5 or 1) against 4 of 20 without; easy and medium dev photos
-# were unchanged, hard ones within 10 px 0.50 at 0.5 against 0.43 at 1 and without.
+# radials, many rings) of the calibration recovery set, the centre came within 10 px in 27 of
+# 30 with ring votes (weight 0.5 or 1) against 6 of 30 without; on 30 dev photos per level,
+# easy and medium ones were unchanged, hard ones within 10 px 0.50 at 0.5 against 0.43 at 1
+# and without.
 RING_WEIGHT = 0.5
 
 
