@@ -161,3 +161,24 @@ def test_crack_width_is_the_drawn_width(easy):
     m = analyze(img)
     drawn = float(np.mean(truth["widths_px"]))
     assert 0.6 * drawn < m.crack_width_px < 1.4 * drawn, (m.crack_width_px, drawn)
+
+
+def test_dicing_square_stays_on_the_fragmented_glass():
+    # A dicing grid (12 px cells, 1 mm per px) with a bare patch where the fragments fell out:
+    # the fewest-fragments square must not be taken in the hole (it would count about 2).
+    import cv2
+
+    rng = np.random.default_rng(0)
+    img = np.full((480, 640), 200, np.uint8)
+    for x in range(0, 640, 12):
+        cv2.line(img, (x + int(rng.integers(-2, 3)), 0), (x + int(rng.integers(-2, 3)), 479), 90,
+                 1, cv2.LINE_AA)
+    for y in range(0, 480, 12):
+        cv2.line(img, (0, y + int(rng.integers(-2, 3))), (639, y + int(rng.integers(-2, 3))), 90,
+                 1, cv2.LINE_AA)
+    img[150:330, 380:560] = 200
+    m = analyze(img, pixel_scale=1000.0, center=(100, 100))
+    x, y, w, h = m.dicing["square_xywh_px"]
+    overlap = max(0, min(x + w, 560) - max(x, 380)) * max(0, min(y + h, 330) - max(y, 150))
+    assert overlap < 0.15 * w * h
+    assert m.dicing["count"] >= 10

@@ -7,8 +7,9 @@ crack line does not merge two fragments), excluding those that touch the photo's
 background around the pane, or fragments cut by the frame). EN 12150-1 (fragmentation test,
 clause 8) counts the fragments in the 50 mm x 50 mm square with the fewest of them, outside a
 100 mm radius around the impact and a 25 mm band along the edges; fragments cut by the square's
-edge count as halves. With a pixel scale that count is reported; the size distribution is in
-px^2 and, with a scale, in mm^2.
+edge count as halves. Only squares on the fragmented glass are searched (GLASS_COVER of them
+where the cracks are dense), not the background or a hole. With a pixel scale that count is
+reported; the size distribution is in px^2 and, with a scale, in mm^2.
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ __all__ = ["fragment_stats"]
 SQUARE_M = 0.050  # side of the counting square [m]
 IMPACT_EXCLUSION_M = 0.100  # radius kept out around the impact [m]
 EDGE_EXCLUSION_M = 0.025  # band kept out along the pane's edge [m]
+GLASS_COVER = 0.98  # share of a counting square that must be fragmented glass
+GLASS_DENSITY = 0.3  # crack density of glass, against its median on the cracked part
 
 
 def fragment_stats(cm, *, pixel_scale: float | None = None, center=None):
@@ -69,7 +72,8 @@ def fragment_stats(cm, *, pixel_scale: float | None = None, center=None):
             frag["histogram_mm2"] = {"edges": edges.tolist(), "counts": hist.tolist()}
     if not pixel_scale:
         return frag, None
-    return frag, _dicing(labels, inner, cents, (x0, y0, x1, y1), pixel_scale * s, center, s)
+    return frag, _dicing(labels, inner, cents, (x0, y0, x1, y1), pixel_scale * s, center, s,
+                         crack)
 
 
 def _line_kernels(n: int) -> list[np.ndarray]:
@@ -79,8 +83,10 @@ def _line_kernels(n: int) -> list[np.ndarray]:
     return [h, h.T.copy(), np.eye(n, dtype=np.uint8), np.fliplr(np.eye(n, dtype=np.uint8)).copy()]
 
 
-def _dicing(labels, inner, cents, boxes, px_per_m, center, s) -> dict[str, Any]:
+def _dicing(labels, inner, cents, boxes, px_per_m, center, s, crack) -> dict[str, Any]:
     """The 50 mm square with the fewest fragments (working px; ``px_per_m`` at working res)."""
+    import cv2
+
     h, w = labels.shape
     side = SQUARE_M * px_per_m
     edge = EDGE_EXCLUSION_M * px_per_m
@@ -98,11 +104,27 @@ def _dicing(labels, inner, cents, boxes, px_per_m, center, s) -> dict[str, Any]:
         }
     idx = np.nonzero(inner)[0]
     cx, cy = cents[idx, 0], cents[idx, 1]
+    # Glass: where the cracks are dense, their share over half a square at least GLASS_DENSITY
+    # of its typical (median) value on the cracked part of the photo. A square must lie on it:
+    # over the background or a bare part of the photo it would find "no fragments" and win
+    # the fewest-fragments search. (On the five real tempered photos of the reference data the
+    # count stays at 0.5 to 3 at 1 px/mm: there the fragments of the dense radial fan merge
+    # into slivers, a segmentation problem this does not address.)
+    k = max(3, int(side / 2)) | 1
+    density = cv2.blur(crack.astype(np.float32), (k, k))
+    typical = float(np.median(density[density > 0])) if (density > 0).any() else 0.0
+    glass = (density >= GLASS_DENSITY * typical).astype(np.uint8)
+    cover = cv2.integral(glass)
     step = max(1.0, side / 10)
     best = None
     imp = None if center is None else (center[0] * s, center[1] * s)
     for y in np.arange(py0, py1 - side + 1e-9, step):
         for x in np.arange(px0, px1 - side + 1e-9, step):
+            a, b = int(round(x)), int(round(y))
+            e, f = min(w, int(round(x + side))), min(h, int(round(y + side)))
+            on_glass = cover[f, e] - cover[b, e] - cover[f, a] + cover[b, a]
+            if on_glass < GLASS_COVER * (e - a) * (f - b):
+                continue
             if imp is not None:
                 # Nearest point of the square to the impact must be outside the exclusion.
                 nx = min(max(imp[0], x), x + side)
@@ -113,7 +135,8 @@ def _dicing(labels, inner, cents, boxes, px_per_m, center, s) -> dict[str, Any]:
             if best is None or n < best[0]:
                 best = (n, x, y)
     if best is None:
-        return {"count": None, "reason": "no 50 mm square fits outside the 100 mm impact zone"}
+        return {"count": None, "reason": "no 50 mm square fits on the fragmented glass outside "
+                "the 100 mm impact zone (check --px-per-mm, or the photo shows too little glass)"}
     _, x, y = best
     # Exact EN 12150-1 count in the chosen square: whole fragments 1, cut ones 1/2.
     xi0, yi0 = int(round(x)), int(round(y))
