@@ -96,10 +96,10 @@ Likelihood, one term per kind of data (each observation contributes what it has)
   (branching is Markov in the current count, so increments are close to independent). The
   profile has no crowding model: its crowded circles are left out and each count is raised
   to the largest inside it (:func:`_profile_points`). Known bias: on rendered photos of
-  patterns generated with p = 0.02 the fit gives p about 0.035 (calibration/README.md); the
-  measured profiles follow the rendered ones, so the profiles grow faster than branching
-  alone (wiggling cracks that cross a circle again are a suspect) and this model reads all
-  of it as branching.
+  patterns generated with p = 0.02 the fit gives p about 0.035 (calibration/README.md). The
+  growth T matches the generator's own crossings within 1% (1 to 19 steps), and the
+  profiles of easy glass photos grow as T at p = 0.02; the excess is not located yet (the
+  PMMA photos' rings, circles mostly outside the photo are suspects).
 * ring radii: ``log r_i ~ Normal(log(ring_scale r0_phys) + i log(ring_growth), ring_scatter)``
   for the i-th ring from the centre, r0_phys the physics default of :func:`glassfrac.params.pattern_params`.
 * ring counts without radii: Poisson around the number of rings ``r0 g^i`` inside the reach,
