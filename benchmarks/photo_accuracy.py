@@ -46,17 +46,22 @@ SEED0 = 7_450_000
 # ring, the dev set 962000-962059) was measured on the same held-out seeds, which were not
 # used to choose any setting. Round 6 (the ridge's two-sided test on a less smoothed image,
 # ring votes for the centre) was chosen on the same dev set and the calibration recovery set
-# (benchmarks/calibrate_photos.py, seed 1), and measured on the same held-out seeds. Seeds 930000-930029 were the dev set of rework 4 (ridge-crest counting);
-# 920000-920029 were used in rework 3 (dev set), 900000-900039 while
-# reworking the counting (rework 2); earlier
-# development used 0-99, 1000-1099 and 5000-5099.
+# (benchmarks/calibrate_photos.py, seed 1), and measured on the same held-out seeds. Round 7
+# (the count read on the longest stretch of circles where it holds, crests counted rather
+# than the band's runs, the threshold floor lowered for thin lines far above the noise, a
+# single straight crack not taken for a star) was chosen on the dev set 962000-962149 and
+# measured on the same held-out seeds. Seeds 930000-930029 were the dev set of rework 4
+# (ridge-crest counting); 920000-920029 were used in rework 3 (dev set), 900000-900039 while
+# reworking the counting (rework 2); earlier development used 0-99, 1000-1099 and 5000-5099.
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--per-level", type=int, default=80)
     ap.add_argument("--size", default="768x1024")
-    ap.add_argument("--seed0", type=int, default=SEED0, help="first seed (dev runs: not SEED0)")
+    ap.add_argument("--seed0", type=int, default=SEED0,
+                    help="first seed (dev runs: not SEED0); other than SEED0, the figures go to "
+                         "results/photo_accuracy-seed<SEED0>.json")
     ap.add_argument("--true-centre", default="", help="levels also analysed with the true centre")
     args = ap.parse_args()
     rows_, cols_ = (int(v) for v in args.size.split("x"))
@@ -148,7 +153,8 @@ def main():
         "given_centre_records": given,
         "targets": {"easy_exact": 0.95, "extreme_within_max_1_15pct": 0.80},
     }
-    path = Path(__file__).parent / "results" / "photo_accuracy.json"
+    name = "photo_accuracy.json" if args.seed0 == SEED0 else f"photo_accuracy-seed{args.seed0}.json"
+    path = Path(__file__).parent / "results" / name
     path.write_text(json.dumps(out, indent=1))
     print(f"wrote {path}")
 

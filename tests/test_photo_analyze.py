@@ -126,12 +126,94 @@ def test_crests_keep_crowded_cracks_apart():
         cv2.line(lines, p0, p1, 1.0, 1, cv2.LINE_AA)
     cv2.circle(lines, (60, 150), 1, 1.0, -1)  # a speck between the radials
     ridge = cv2.GaussianBlur(lines, (0, 0), 1.2) * 0.5
-    band = _peak_band(ridge, c, 60.0, 400, 36, 60, 0.02)
-    n, found = _tracks(band, 0.5)
+    band, crests = _peak_band(ridge, c, 60.0, 400, 36, 60, 0.02)
+    n, found, _ = _tracks(band, 0.5, crests=crests)
     assert n == len(angles)
     # The two crowded ones are found where they are, not merged into one between them.
     got = np.sort(np.mod(found, 2 * np.pi))
     assert np.min(np.abs(got[:, None] - np.array(angles)[None]), axis=0).max() < 0.05
+
+
+def test_count_is_read_where_it_does_not_change():
+    """A crack that forks early in the counting band, one that forks late, and a flake that
+    touches a third over two circles: the count is read on the longest stretch of circles
+    where it holds (here 4, between the two forks; the median over each track's inner half,
+    as before, gave 3), and the radius it reports is on that stretch."""
+    from glassfrac.photo._count import _tracks
+
+    band = np.zeros((360, 40), np.uint8)
+    band[40:42, :] = 1  # splits at column 10 into two crossings
+    band[42:44, 9] = 1
+    band[44:46, 10:] = 1
+    band[150:152, :] = 1  # splits at column 34
+    band[152:155, 33] = 1
+    band[155:157, 34:] = 1
+    band[250:252, :] = 1
+    band[252, 18] = 1  # a flake beside it, on columns 19 and 20 only
+    band[253:255, 19:21] = 1
+    n, angles, col = _tracks(band, 0.5)
+    assert n == 4 and 10 <= col <= 33
+    assert len(angles) == 4
+
+
+def test_white_cracks_on_an_overexposed_background_are_found():
+    # White cracks on a near-white sky have a Weber contrast of a few percent, below the
+    # fixed threshold floor; they stand far above the noise, so the floor comes down.
+    import cv2
+
+    rng = np.random.default_rng(3)
+    img = np.full((480, 640), 232.0)
+    c = np.array([330.0, 250.0])
+    for a in np.linspace(0, 2 * np.pi, 9, endpoint=False) + 0.2:
+        r = np.linspace(12, 300, 40)
+        wig = np.cumsum(rng.normal(0, 0.01, r.size))
+        pts = c + np.c_[np.cos(a + wig), np.sin(a + wig)] * r[:, None]
+        cv2.polylines(img, [pts.astype(np.int32)], False, 255.0, 2, cv2.LINE_AA)
+    img = (img + rng.normal(0, 0.25, img.shape)).clip(0, 255).astype(np.uint8)
+    m = analyze(img)
+    assert m.found, m.reason
+    assert m.n_radial == 9
+    assert np.hypot(*(np.subtract(m.center_xy, c))) < 5
+
+
+def test_a_few_light_cracks_among_dark_ones_are_counted():
+    # 11 dark cracks and 3 fainter light ones: the photo is treated as dark-cracked, and the
+    # light ones must not be dropped with the dark ones' side lobes (they were: count 11).
+    import cv2
+
+    rng = np.random.default_rng(4)
+    img = np.full((480, 640), 200.0)
+    c = np.array([320.0, 240.0])
+    for i, a in enumerate(np.linspace(0, 2 * np.pi, 14, endpoint=False) + 0.1):
+        r = np.linspace(14, 260, 40)
+        wig = np.cumsum(rng.normal(0, 0.01, r.size))
+        pts = c + np.c_[np.cos(a + wig), np.sin(a + wig)] * r[:, None]
+        cv2.polylines(img, [pts.astype(np.int32)], False, 235.0 if i % 5 == 2 else 110.0, 2,
+                      cv2.LINE_AA)
+    cv2.circle(img, (320, 240), 12, 230.0, -1)
+    img = (img + rng.normal(0, 1.5, img.shape)).clip(0, 255).astype(np.uint8)
+    assert analyze(img, center=tuple(c)).n_radial == 14
+    m = analyze(img)
+    assert m.n_radial == 14 and np.hypot(*(np.subtract(m.center_xy, c))) < 3
+
+
+def test_single_straight_crack_is_not_a_star():
+    # Every point of one crack line is collinear with it, so the centre finder lands on it
+    # and two cracks "leave" it on opposite sides: that is no impact.
+    import cv2
+
+    rng = np.random.default_rng(0)
+    img = np.full((480, 640), 150, np.uint8)
+    x = np.linspace(20, 620, 60)
+    y = 240 + 0.3 * (x - 320) + np.cumsum(rng.normal(0, 1.5, 60))
+    cv2.polylines(img, [np.c_[x, y].astype(np.int32)], False, 90, 2, cv2.LINE_AA)
+    img = (img + rng.normal(0, 2, img.shape)).clip(0, 255).astype(np.uint8)
+    m = analyze(img)
+    assert not m.found and m.n_radial is None
+    assert "one crack line" in m.reason
+    # Given a centre on it, the two crossings are a count.
+    m = analyze(img, center=(320, 240 + float(np.interp(320, x, y - 240))))
+    assert m.found and m.n_radial == 2
 
 
 def test_ring_rich_break_is_located_by_its_rings():

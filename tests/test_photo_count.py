@@ -66,9 +66,12 @@ def test_a_photo_of_light_cracks_gets_a_light_only_crack_map():
                               size=(360, 480))
         g, _ = working_gray(to_gray(img))
         cm = crack_map(g)
-        # One polarity only (pixels the mask's closing added have none).
+        # One polarity (pixels the mask's closing added have none). Ridges of the other are
+        # kept only away from the dominant cracks, so no side lobe of theirs survives: at most
+        # a few pixels (the crushed zone's fine cracks have both).
         light = int((cm.polarity[cm.mask] > 0).sum())
         dark = int((cm.polarity[cm.mask] < 0).sum())
-        assert min(light, dark) == 0 and max(light, dark) > 0.95 * cm.mask.sum(), (light, dark)
+        assert min(light, dark) <= 0.01 * max(light, dark), (light, dark)
+        assert max(light, dark) > 0.95 * cm.mask.sum(), (light, dark)
         signs.append(light > dark)
     assert any(signs) and not all(signs)  # both kinds were drawn

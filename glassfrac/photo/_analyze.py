@@ -25,6 +25,14 @@ __all__ = ["Measurement", "analyze"]
 # crack from a found point is no evidence of an impact (any point on a crack line gets it).
 # The calibration's photo-count law is truncated accordingly (glassfrac.calibrate._model).
 MIN_FOUND_RADIALS = 2
+# A single crack line through the photo (see _one_line_through): its two crossings within
+# LINE_OPPOSITE [rad] of opposite, and at least LINE_COHERENT of the crack pixels near the
+# centre along it. On three drawn single lines the crossings were within 0.05 rad of
+# opposite and 0.95-1.0 of the pixels along the line. (This drops a few more found-centre
+# counts of 2 than the calibration's truncation below 2 assumes: only breaks whose two
+# radials leave exactly opposite with no crushed glass, which rendered ones do not do.)
+LINE_OPPOSITE = 0.1
+LINE_COHERENT = 0.9
 
 
 @dataclasses.dataclass
@@ -33,9 +41,9 @@ class Measurement:
 
     ``crossings`` is the crossing profile n(r) as ``[radius_px, count]`` pairs;
     ``crack_width_px`` the median width of the cracks (full width at half depth of their
-    profile across); ``count_radius_px`` the radius the radial count
-    belongs to (just outside the crushed
-    zone). Tempered-glass results (``fragments``, ``dicing``) are present when asked for. ``debug`` holds the
+    profile across); ``count_radius_px`` the radius of the circle the radial count was read
+    on (in an annulus just outside the crushed zone, where the count holds over the widest
+    range of radii). Tempered-glass results (``fragments``, ``dicing``) are present when asked for. ``debug`` holds the
     working-resolution maps for the overlay and is not part of :meth:`to_dict`.
     """
 
@@ -201,6 +209,13 @@ def analyze(
             "(give --center if the impact is known)"
         )
         return _done(m, t0)
+    if center is None and _one_line_through(counts, cm, wc):
+        m.reason = (
+            "one crack line runs straight through the best centre (two crossings on opposite "
+            "sides, no crushed glass between them): a single crack, not an impact star; give "
+            "--center to count it anyway"
+        )
+        return _done(m, t0)
     widest = _widest_visible_gap(counts, wc, cm.shape)
     # Cracks leave an impact all round. A weakly supported centre (few crack pieces point at
     # it) must have them on every side; a well supported one may lack a wide sector.
@@ -275,6 +290,34 @@ def _crack_width(cm, samples: int = 400) -> float:
     return float(max(1.0, np.median(widths))) if widths else 1.0
 
 
+def _one_line_through(counts, cm, center) -> bool:
+    """Whether the two counted crossings are one straight crack through ``center``: on
+    opposite sides (within LINE_OPPOSITE) with the crack pixels near the centre running along
+    that line (at least LINE_COHERENT of them within 25 deg of it). Every point of a single
+    crack is collinear with it, so the centre finder lands on it; an impact with two radials
+    has crushed glass at the centre (crack pixels in all directions), and its two radials
+    rarely leave exactly opposite (of 18 rendered two-radial breaks, six seeds at three
+    levels, 7 were counted as 2: the closest came within 7 deg of opposite, with 0.73 of the
+    pixels along the line)."""
+    pts = counts.crossing_points[0] if counts.crossing_points else np.zeros((0, 2))
+    if counts.n_radial != 2 or len(pts) != 2:
+        return False
+    a = np.arctan2(pts[:, 1] - center[1], pts[:, 0] - center[0])
+    if abs((a[1] - a[0]) % (2 * math.pi) - math.pi) > LINE_OPPOSITE:
+        return False
+    h, w = cm.shape
+    r = max(6.0, 0.02 * min(h, w))
+    y0, y1 = max(0, int(center[1] - r)), min(h, int(center[1] + r) + 1)
+    x0, x1 = max(0, int(center[0] - r)), min(w, int(center[0] + r) + 1)
+    yy, xx = np.mgrid[y0:y1, x0:x1]
+    near = cm.skeleton[y0:y1, x0:x1] & (np.hypot(xx - center[0], yy - center[1]) <= r)
+    if not near.any():
+        return False
+    ux, uy = cm.ux[y0:y1, x0:x1][near], cm.uy[y0:y1, x0:x1][near]
+    along = np.abs(ux * math.cos(a[0]) + uy * math.sin(a[0]))
+    return float(np.mean(along > math.cos(math.radians(25)))) >= LINE_COHERENT
+
+
 def _widest_visible_gap(counts, center, shape) -> float:
     """The widest turn [rad] between neighbouring counted crossings, counting only the part
     of it where the counting circle is inside the photo (a circle cut by the frame leaves no
@@ -283,7 +326,7 @@ def _widest_visible_gap(counts, center, shape) -> float:
     if not len(pts):
         return 2 * math.pi
     ang = np.sort(np.mod(np.arctan2(pts[:, 1] - center[1], pts[:, 0] - center[0]), 2 * math.pi))
-    r = float(counts.count_radii[0])
+    r = float(counts.count_radius)
     t = np.linspace(0, 2 * math.pi, 720, endpoint=False)
     x = center[0] + r * np.cos(t)
     y = center[1] + r * np.sin(t)

@@ -16,9 +16,10 @@ cracks whose masks and skeletons merge keep two crests, and a thin crack that ro
 skeleton samples step over still raises the profile. Then gaps along a crack are closed
 (real cracks are broken lines; pieces that line up across a longer gap, where a ring crossing
 hides the radial's crest, are joined), a track must cross half the annulus (specks and flakes
-do not), and each track counts by its crossings on its inner half, so a crack that forks
-inside the annulus counts once while two that touch count
-twice; the interval comes from stricter and looser track lengths. The crossing profile n(r)
+do not), and each track's crests are counted on every circle. The count is the total on the
+longest stretch of circles where it does not change, and it is reported with that circle's
+radius: forks and cracks that touch change it from circle to circle, and where it holds it
+is least in doubt. The interval comes from stricter and looser track lengths. The crossing profile n(r)
 counts crossings on circles further out (scaled up from the part of each circle inside the
 photo); rings are radii where ring-direction pixels cover a
 good part of a turn, read with a tolerance that grows with the radius (oblique views).
@@ -64,6 +65,13 @@ LINK_PX = 4.0
 # false crest kept.)
 LOBE_PX = 5.0
 LOBE_RATIO = 2.5
+# The count is read where it holds over the widest range of radii (see _tracks), each
+# track's count along the radius first cleared of blips shorter than PLATEAU_WIN circles.
+# Read at a fixed circle (a quarter into the annulus, from the median over each track's inner
+# half), a fork that opens near that circle made the count a coin toss: on the 150 easy dev
+# photos (seeds 962000-962149, given centre) 0.873 were exact; read on the longest stretch,
+# 0.920, and counting the crests rather than the band's runs, medium went from 0.653 to 0.693.
+PLATEAU_WIN = 5
 
 
 @dataclasses.dataclass
@@ -176,26 +184,27 @@ def count_cracks(
     n_theta = pol.shape[0]
     lo_c, hi_c = int(math.floor(r_in)), int(math.ceil(r_out))
     if ridge is not None and ridge_floor is not None:
-        band = _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, ridge_floor)
+        band, crests = _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, ridge_floor)
     else:
         band = pol[:, lo_c:hi_c + 1].astype(np.uint8)
+        crests = None
     valid = float(ins[:, lo_c:hi_c + 1].all(axis=1).mean())
     # A crack broken by a gap along its length (real cracks are broken lines) is one track.
     gap = max(3, int(round(0.15 * (hi_c - lo_c)))) | 1
     band = cv2.morphologyEx(band, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_RECT, (gap, 1)))
     link_rows = LINK_PX * n_theta / (2 * math.pi * max(0.5 * (r_in + r_out), 1.0))
-    tracks, angles = _tracks(band, 0.5, LINK_GAP, link_rows)
+    tracks, angles, col = _tracks(band, 0.5, LINK_GAP, link_rows, crests=crests)
     if ridge is not None and ridge_floor is not None:
         # The crests refine a count that the crack map itself must support: without two
         # skeleton tracks through the annulus there is no star (a soft scene edge raises
         # faint crests too).
         skel = cv2.morphologyEx(pol[:, lo_c:hi_c + 1].astype(np.uint8), cv2.MORPH_CLOSE,
                                 cv2.getStructuringElement(cv2.MORPH_RECT, (gap, 1)))
-        n_skel, _ = _tracks(skel, 0.5)
+        n_skel, _, _ = _tracks(skel, 0.5)
         if n_skel < 2:
             tracks, angles = n_skel, angles[:n_skel]
-    n_lo, _ = _tracks(band, 0.75, LINK_GAP, link_rows)
-    n_hi, _ = _tracks(band, 0.3, LINK_GAP, link_rows)
+    n_lo, _, _ = _tracks(band, 0.75, LINK_GAP, link_rows, crests=crests)
+    n_hi, _, _ = _tracks(band, 0.3, LINK_GAP, link_rows, crests=crests)
     scale_up = 1.0 / max(valid, 1e-6)
     if valid < 0.97:
         warnings.append(
@@ -205,12 +214,12 @@ def count_cracks(
     n_radial = int(math.floor(tracks * scale_up + 0.5))
     interval = (min(int(math.floor(n_lo * scale_up)), n_radial),
                 max(int(math.ceil(n_hi * scale_up)), n_radial))
-    # Each track is read on the inner half of the annulus: its middle is the radius the count
-    # belongs to (a count of cracks depends on the radius, as they branch).
-    count_radius = r_in + 0.25 * (r_out - r_in)
+    # The count belongs to the circle it was read on (a count of cracks depends on the radius,
+    # as they branch).
+    count_radius = float(lo_c + col)
     count_radii = np.array([r_in, r_out])
     counts_arr = np.array([tracks, tracks], float)
-    points = [np.c_[cx + r * np.cos(angles), cy + r * np.sin(angles)] for r in (r_in, r_out)]
+    points = [np.c_[cx + count_radius * np.cos(angles), cy + count_radius * np.sin(angles)]]
 
     # --- crossing profile n(r) ----------------------------------------------------------
     profile = []
@@ -279,12 +288,14 @@ def _radial_opening(pol: np.ndarray, length: int = 5, max_slope: int = 2) -> np.
     return best
 
 
-def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor) -> np.ndarray:
-    """Where the ridge crests cross each circle of the annulus: a (n_theta, radius) mask of
+def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor) -> tuple[np.ndarray, np.ndarray]:
+    """Where the ridge crests cross each circle of the annulus: (n_theta, radius) masks of
     the peaks of the ridge strength along each circle, sampled bilinearly (a thin crack that
     the rounded samples of a skeleton step over still raises the profile) after the slanted
-    radial opening of :func:`_radial_opening` (what runs outwards stays; rings and specks drop). Two cracks count as two
-    when their crests are apart, however close their masks, which is where skeletons merge."""
+    radial opening of :func:`_radial_opening` (what runs outwards stays; rings and specks
+    drop). Two cracks count as two when their crests are apart, however close their masks,
+    which is where skeletons merge. Returns the band (the crests dilated by their drift, to
+    follow as tracks) and the crests themselves (to count)."""
     import cv2
     from scipy.signal import find_peaks
 
@@ -319,22 +330,23 @@ def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor) -> np.ndarray:
     # Let a crest drift by about a pixel of arc from one circle to the next (a curved crack, a
     # centre a pixel off) and stay one track.
     k = max(1, int(round(CREST_DRIFT * n_theta / (2 * math.pi * max(lo_c, 1)))))
-    return cv2.dilate(band, np.ones((2 * k + 1, 1), np.uint8))
+    return cv2.dilate(band, np.ones((2 * k + 1, 1), np.uint8)), band.astype(bool)
 
 
-def _tracks(band: np.ndarray, min_extent: float, link_gap: float = 0.0, link_rows: float = 0.0
-            ) -> tuple[int, np.ndarray]:
+def _tracks(band: np.ndarray, min_extent: float, link_gap: float = 0.0, link_rows: float = 0.0,
+            crests: np.ndarray | None = None) -> tuple[int, np.ndarray, int]:
     """Cracks through a polar band (rows: angle, columns: radius): the connected pieces that
-    run across at least ``min_extent`` of its width, each counted by its crossings at its
-    inner end, so that a crack that forks inside the band (two crossings that merge when
-    followed inwards) counts once and two cracks that touch count twice. Returns the count and
-    the angles [rad] of the counted crossings."""
+    run across at least ``min_extent`` of its width. Each piece's crossings are counted on
+    every circle (the rows of ``crests`` inside it when given, else its runs), and the count
+    is the total on the longest stretch of circles where it does not change: a fork opening
+    inside the band or two cracks touching for a while do not decide it. Returns the count,
+    the angles [rad] of the counted crossings, and the column the count was read on."""
     import cv2
 
     n_theta, width = band.shape
     n, labels = cv2.connectedComponents(band, connectivity=8)
     if n <= 1:
-        return 0, np.zeros(0)
+        return 0, np.zeros(0), 0
     # The band wraps around in angle: pieces cut by the 0/2pi seam are one.
     parent = np.arange(n)
 
@@ -391,37 +403,51 @@ def _tracks(band: np.ndarray, min_extent: float, link_gap: float = 0.0, link_row
         np.maximum.at(cmax, ids, cols[on])
     long = np.nonzero((cmax - cmin + 1) >= min_extent * width)[0]
     long = long[long > 0]
-    total, angles = 0, []
+    if not len(long):
+        return 0, np.zeros(0), 0
+
+    def crossings(c, col):
+        """How many times track ``c`` crosses circle ``col``, and the rows where."""
+        hit = lab[:, col] == c
+        if crests is None:
+            return _runs(hit, n_theta)
+        # The crests themselves, not the runs of the band: the band is dilated by the crests'
+        # drift, which joins two crests 3-4 px apart (a fork that has just opened) into one
+        # run. Crests in adjacent rows are one.
+        rows = np.nonzero(hit & crests[:, col])[0]
+        if len(rows) == 0:
+            return 0, rows
+        keep = np.r_[True, np.diff(rows) > 1]
+        if len(rows) > 1 and (rows[0] + n_theta - rows[-1]) <= 1:
+            keep[0] = False
+        return int(keep.sum()), rows[keep]
+
+    from scipy.ndimage import median_filter
+
+    # Each track's crossings on every circle of the band (at least 1: a track is a crack even
+    # where a gap hides it; before its inner end and after its outer end, its end values),
+    # with blips shorter than PLATEAU_WIN circles (a flake touching it) removed; the count is
+    # the total over the longest range of radii where it does not change, read in its middle.
+    per = np.zeros((len(long), width))
+    reads = {}
+    for i, c in enumerate(long):
+        c0, c1 = int(cmin[c]), int(cmax[c])
+        reads[c] = [crossings(c, col) for col in range(c0, c1 + 1)]
+        ks = np.maximum([k for k, _ in reads[c]], 1)
+        row = np.r_[np.full(c0, ks[0]), ks, np.full(width - c1 - 1, ks[-1])]
+        per[i] = median_filter(row.astype(float), size=PLATEAU_WIN, mode="nearest")
+    total = per.sum(axis=0)
+    change = np.r_[0, np.nonzero(np.diff(total))[0] + 1, width]
+    run = int(np.argmax(np.diff(change)))
+    col = int((change[run] + change[run + 1] - 1) // 2)
+    angles = []
     for c in long:
-        # Crossings on the inner half of the piece: the median ignores a flake that touches
-        # it on one circle and a fork further out, and two cracks that touch stay two.
+        # The crossing marks: on that circle, or on the nearest one where the track shows.
         c0 = int(cmin[c])
-        reads = []
-        for col in range(c0, max(c0 + 2, c0 + (int(cmax[c]) - c0) // 2)):
-            hit = lab[:, col] == c
-            k, mids = _runs(hit, n_theta)
-            if k:
-                reads.append((k, mids))
-        if not reads:
-            continue
-        k = int(np.median([r[0] for r in reads]))
-        k = max(1, k)
-        total += k
-        mids = next(r[1] for r in reads if r[0] == k) if any(r[0] == k for r in reads) else reads[0][1]
-        angles.extend((2 * math.pi * mids / n_theta).tolist())
-    return total, np.asarray(angles, float)
-
-
-def _disk_edge(radii: np.ndarray, cover: np.ndarray, level: float) -> float:
-    """The largest radius r whose disk part [r/2, r] is covered at least ``level`` on average:
-    a filled disk (crushed glass, converging radials) rather than one thin ring, and not
-    fooled by a flat spot at the very centre."""
-    cs = np.r_[0.0, np.cumsum(cover)]
-    idx = np.arange(len(radii))
-    lo = np.searchsorted(radii, radii / 2)
-    mean = (cs[idx + 1] - cs[lo]) / (idx + 1 - lo)
-    ok = np.nonzero(mean >= level)[0]
-    return float(radii[ok[-1]]) if len(ok) else 0.0
+        order = sorted(range(len(reads[c])), key=lambda t: abs(c0 + t - col))
+        mids = next((reads[c][t][1] for t in order if reads[c][t][0]), np.zeros(0))
+        angles.extend((2 * math.pi * np.asarray(mids) / n_theta).tolist())
+    return int(total[col]), np.asarray(angles, float), col
 
 
 def _rings(ring_d, cx, cy, r_crushed, r_far, *, tol=0.07, min_cover=0.3) -> list[float]:

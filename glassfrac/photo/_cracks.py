@@ -38,6 +38,25 @@ SINGLE_POLARITY = 0.9
 # 0.60 to 0.63 on medium and 0.07 to 0.17 on hard ones.
 TWO_SIDED_AT = (0.5, 1.0)
 TWO_SIDED_SMOOTH = 0.5
+# In a photo treated as one-polarity, ridges of the other polarity are kept where none of the
+# dominant one (at half the high threshold) lies within MINORITY_APART scales. Dropping them
+# all lost every light crack of a mostly dark-cracked photo (5 of 14 on medium_962004); on the
+# medium dev photos (given centre) the exact count went from 0.693 to 0.713 (150 photos) and
+# within +-1 from 0.867 to 0.900 (the first 60), easy ones unchanged.
+MINORITY_APART = 3.0
+# The hysteresis thresholds on the ridge strength (Weber contrast) are set from the photo's
+# noise, but not below HIGH_FLOOR and LOW_FLOOR: JPEG blocks and the soft edges of the scene
+# come near them in clean photos. Where the finest scale holds thin lines far above the noise
+# (its 99.9th percentile at least SHARP_NOISE noise sigmas, and at least half the coarser
+# scales': thin lines, not a blurred scene), the floor comes down to HIGH_REL of their
+# strength (never below HIGH_MIN): white cracks on an overexposed sky have a Weber contrast
+# of a few percent, and the fixed floor lost them all (a clear 15-crack dev photo,
+# easy_962100, had an empty crack map).
+HIGH_FLOOR = 0.04
+LOW_FLOOR = 0.015
+HIGH_MIN = 0.012
+HIGH_REL = 0.5
+SHARP_NOISE = 6.0
 
 
 @dataclasses.dataclass
@@ -135,7 +154,8 @@ def crack_map(
 
     ``sigmas`` are the ridge scales [px]; ``high`` and ``low`` the hysteresis thresholds on the
     ridge strength (Weber contrast: 0.1 is a crack 10 % lighter or darker than the light
-    around it; default from the noise of the photo, at least 0.04 and 0.015); ``min_size`` [px] drops crack blobs smaller than this (default 0.6 % of the
+    around it; default from the noise of the photo, at least 0.04 and 0.015 but for thin
+    lines far above the noise, see HIGH_FLOOR); ``min_size`` [px] drops crack blobs smaller than this (default 0.6 % of the
     image diagonal); ``scale`` is recorded (working px per photo px); ``polarity`` is
     ``"auto"`` (one polarity when the photo's strongest ridges are nearly all of one kind,
     else both), ``"both"``, ``"dark"`` or ``"light"`` (with one polarity, the strips of glass
@@ -150,10 +170,9 @@ def crack_map(
     from skimage.morphology import skeletonize
 
     norm, noise = _normalise(gray)
+    auto_high, auto_low = high is None, low is None
     if high is None:
-        high = max(0.04, 1.5 * noise)
-    if low is None:
-        low = min(0.5 * high, max(0.015, 0.6 * noise))
+        high = max(HIGH_FLOOR, 1.5 * noise)
     best = np.zeros(gray.shape, np.float32)
     pol = np.zeros(gray.shape, np.int8)
     ux = np.zeros(gray.shape, np.float32)
@@ -167,7 +186,7 @@ def crack_map(
         l1, l2 = hessian_matrix_eigvals([hrr, hrc, hcc])  # l1 >= l2
         if texture is None:
             energy = (s * s * (np.abs(l1) + np.abs(l2))).astype(np.float32)
-            texture = cv2.GaussianBlur(energy, (0, 0), 3.0 * s) / np.float32(high)
+            texture = cv2.GaussianBlur(energy, (0, 0), 3.0 * s)
         smooth = cv2.GaussianBlur(norm, (0, 0), TWO_SIDED_SMOOTH * s)
         s2 = s * s
         phi = 0.5 * np.arctan2(2.0 * hrc, hrr - hcc)  # eigenvector of l1 in (row, col)
@@ -183,6 +202,15 @@ def crack_map(
         bright = s2 * (-l2 - np.abs(l1)) * _two_sided(smooth, grid, -d2s * sphi, d2s * cphi, +1)
         dark = s2 * (l1 - np.abs(l2)) * _two_sided(smooth, grid, d2s * cphi, d2s * sphi, -1)
         raw.append((s, bright.astype(np.float32), dark.astype(np.float32), phi))
+    low_floor = LOW_FLOOR
+    if auto_high and high <= HIGH_FLOOR:
+        peaks = [float(np.percentile(np.maximum(b, d)[::2, ::2], 99.9)) for _, b, d, _ in raw]
+        if peaks[0] >= SHARP_NOISE * noise and peaks[0] >= 0.5 * max(peaks):
+            high = max(1.5 * noise, HIGH_MIN, min(HIGH_FLOOR, HIGH_REL * max(peaks)))
+            low_floor = LOW_FLOOR * high / HIGH_FLOOR
+    if auto_low:
+        low = min(0.5 * high, max(low_floor, 0.6 * noise))
+    texture = texture / np.float32(high)
     if polarity == "auto":
         polarity = _dominant_polarity(raw[0][1], raw[0][2], high)
     if polarity not in ("both", "dark", "light"):
@@ -197,10 +225,16 @@ def crack_map(
             dark_max = cv2.dilate(dark, se)
             bright = np.where(bright > dark_max, bright, 0.0)
             dark = np.where(dark > bright_max, dark, 0.0)
-        elif polarity == "dark":
-            bright = np.zeros_like(bright)
         else:
-            dark = np.zeros_like(dark)
+            # One polarity dominates, but a few cracks of the other may be there (light
+            # cracks where the scene behind is dark): they are kept away from the dominant
+            # ones (MINORITY_APART), so that neither the side lobes of those nor the strips of
+            # glass between them compete with them.
+            se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * math.ceil(MINORITY_APART * s) + 1,) * 2)
+            if polarity == "dark":
+                bright = np.where(cv2.dilate(dark, se) < 0.5 * high, bright, 0.0)
+            else:
+                dark = np.where(cv2.dilate(bright, se) < 0.5 * high, dark, 0.0)
         strength = np.maximum(bright, dark).astype(np.float32)
         if s <= FINE_MAX:
             fine = strength if fine is None else np.maximum(fine, strength)

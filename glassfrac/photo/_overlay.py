@@ -40,9 +40,11 @@ def render_overlay(measurement) -> np.ndarray:
         img[counts.radial_mask] = (40, 220, 40)
         cx, cy = dbg["center"]
         c = (int(round(cx)), int(round(cy)))
+        # The counting annulus (thin) and the circle the count was read on, with its crossings.
         for r in counts.count_radii[[0, -1]]:
-            cv2.circle(img, c, int(round(r)), (255, 230, 0), 1, cv2.LINE_AA)
-        for pts in counts.crossing_points[:1] + counts.crossing_points[-1:]:
+            cv2.circle(img, c, int(round(r)), (160, 150, 0), 1, cv2.LINE_AA)
+        cv2.circle(img, c, int(round(counts.count_radius)), (255, 230, 0), 1, cv2.LINE_AA)
+        for pts in counts.crossing_points:
             for x, y in pts:
                 cv2.circle(img, (int(round(x)), int(round(y))), 3, (255, 40, 40), -1, cv2.LINE_AA)
         if counts.crushed_radius > 0:
