@@ -3,13 +3,14 @@
 Patterns come from the JAX generator (glassfrac.pattern.generate) with radial counts 3-24 and
 0-3 rings; each is rendered by glassfrac.photo.synth at every difficulty level. The seeds
 (SEED0 and up) were never used while the analysis was developed (see the note at SEED0). Reports per level: exact radial count, within +-1, within +-15 %,
-within max(1, 15 %), centre error [px], exact ring count. Writes
+within max(1, 15 %), centre error [px], exact ring count, and on crack-free photos how many
+are reported as stars. Writes
 benchmarks/results/photo_accuracy.json. With ``--true-centre easy,medium`` the photos of those
 levels are also analysed with the true centre given: a diagnostic that separates the errors of
 the count from those of the centre (reported as ``given_centre`` per level).
 
     .venv/bin/python benchmarks/photo_accuracy.py [--per-level 80] [--size 768x1024]
-        [--true-centre easy,medium]
+        [--no-star 72] [--true-centre easy,medium]
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import platform
 import time
 from pathlib import Path
 
+import cv2
 import jax
 import jax.random as jr
 import numpy as np
@@ -28,7 +30,7 @@ from glassfrac.params import PatternParams
 from glassfrac.pattern import generate
 from glassfrac.pattern._generate import Capacity
 from glassfrac.photo import analyze
-from glassfrac.photo.synth import LEVELS, render_photo, truth_crossings
+from glassfrac.photo.synth import _SCENES, LEVELS, _scene, render_photo, truth_crossings
 
 SEED0 = 7_450_000
 # The truth radial count is render_photo's ``n_radial``: the crossings of the radial and
@@ -62,6 +64,7 @@ def main():
     ap.add_argument("--seed0", type=int, default=SEED0,
                     help="first seed (dev runs: not SEED0); other than SEED0, the figures go to "
                          "results/photo_accuracy-seed<SEED0>.json")
+    ap.add_argument("--no-star", type=int, default=72, help="crack-free photos to analyse")
     ap.add_argument("--true-centre", default="", help="levels also analysed with the true centre")
     args = ap.parse_args()
     rows_, cols_ = (int(v) for v in args.size.split("x"))
@@ -147,9 +150,36 @@ def main():
         summary[lv]["given_centre"] = g
         print(f"{lv:8s} given centre: exact {g['exact']:.2f} +-1 {g['within_1']:.2f} "
               f"max(1,15%) {g['within_max_1_15pct']:.2f} bias {g['bias']:+.2f}")
+    # Crack-free photos must give found: false: the scenes the renderer puts behind the glass
+    # (scikit-image's sample images), each a random crop zoomed to the photo size, blurred by
+    # 0-2 px, with noise and JPEG compression, and no crack. (The whole images, sharp and
+    # blurred by 2 px, were used to set glassfrac.photo._analyze.MIN_PROMINENCE; these crops
+    # are other views of the same scenes.)
+    no_star = []
+    for i in range(args.no_star):
+        rng = np.random.default_rng(args.seed0 + 500_000 + i)
+        name = _SCENES[i % len(_SCENES)]
+        src = _scene(name)
+        frac = rng.uniform(0.5, 1.0)
+        ch = int(min(src.shape[0], src.shape[1] * rows_ / cols_) * frac)
+        cw = int(ch * cols_ / rows_)
+        y0 = rng.integers(0, src.shape[0] - ch + 1)
+        x0 = rng.integers(0, src.shape[1] - cw + 1)
+        img = cv2.resize(src[y0:y0 + ch, x0:x0 + cw], (cols_, rows_)).astype(np.float32)
+        blur = rng.uniform(0.0, 2.0)
+        img = cv2.GaussianBlur(img, (0, 0), blur) if blur > 0.3 else img
+        img = np.clip(img + rng.normal(0, 3.0, img.shape), 0, 255).astype(np.uint8)
+        ok, enc = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, int(rng.integers(60, 95))])
+        m = analyze(cv2.imdecode(enc, cv2.IMREAD_UNCHANGED))
+        no_star.append({"scene": name, "blur_px": blur, "found": m.found, "n": m.n_radial,
+                        "reason": m.reason})
+    summary["no_star"] = {"photos": len(no_star),
+                          "found": float(np.mean([r["found"] for r in no_star]))}
+    print(f"no star  n={len(no_star)} found (false stars) {summary['no_star']['found']:.2f}")
     out = {
         "machine": f"{platform.processor() or platform.machine()}, 2 cores shared, 24 GiB, noisy",
         "size": [rows_, cols_], "seed0": args.seed0, "summary": summary, "records": results,
+        "no_star_records": no_star,
         "given_centre_records": given,
         "targets": {"easy_exact": 0.95, "extreme_within_max_1_15pct": 0.80},
     }

@@ -13,6 +13,19 @@ from glassfrac.photo import analyze, write_overlay
 from glassfrac.photo.synth import handmade_star, render_photo
 
 
+def _wiggly_star(img, c, angles, radii, rng, value, thickness=2, shift=0):
+    """Draw cracks from ``c`` at ``angles`` that wander a little (a random walk of the angle
+    along ``radii``); ``value(i)`` (or a number) is the gray value of crack i."""
+    import cv2
+
+    for i, a in enumerate(angles):
+        wig = np.cumsum(rng.normal(0, 0.01, radii.size))
+        pts = c + np.c_[np.cos(a + wig), np.sin(a + wig)] * radii[:, None]
+        pts = np.round(pts * 2**shift) if shift else pts
+        cv2.polylines(img, [pts.astype(np.int32)], False, value(i) if callable(value) else value,
+                      thickness, cv2.LINE_AA, shift=shift)
+
+
 @pytest.fixture(scope="module")
 def easy():
     pat = handmade_star(3, n_radial=9, n_rings=2)
@@ -75,6 +88,18 @@ def test_no_star_is_not_found(kind):
     assert m.reason and m.n_radial is None
 
 
+@pytest.mark.parametrize("scene", ["astronaut", "chelsea", "camera", "immunohistochemistry", "text"])
+def test_busy_crack_free_scenes_are_not_stars(scene):
+    # Sharp photos with many straight edges and no crack at all: some point of their edges
+    # always scores best, and enough of them point at it, but it stands out of the voting grid
+    # no more than other points do (these five were reported as stars before).
+    import skimage.data
+
+    m = analyze(getattr(skimage.data, scene)())
+    assert not m.found
+    assert m.reason and m.n_radial is None
+
+
 def test_overlay_written(tmp_path, easy):
     import cv2
 
@@ -85,6 +110,23 @@ def test_overlay_written(tmp_path, easy):
     assert pic is not None and pic.shape[:2] == img.shape[:2]
     with pytest.raises(GlassfracError, match="keep_debug"):
         write_overlay(analyze(img), tmp_path / "p.png")
+
+
+def test_overlay_text_is_wrapped_to_the_picture():
+    # Long reasons and warnings are wrapped at the drawn width of their words, not at a guess
+    # of it: the text stays inside the picture.
+    import cv2
+
+    from glassfrac.photo._overlay import _wrap
+
+    text = ("the crushed zone's edge puts the counting circles outside the photo; they were "
+            "brought in to stay in it (the count is read nearer the impact)")
+    for width, scale in ((1004, 0.57), (620, 0.4), (300, 0.6)):
+        chunks = _wrap(text, width, scale)
+        assert " ".join(chunks) == text
+        assert all(cv2.getTextSize(c, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)[0][0] <= width
+                   for c in chunks)
+        assert len(chunks) >= 2
 
 
 def test_real_tempered_photos(refdata):
@@ -159,16 +201,11 @@ def test_count_is_read_where_it_does_not_change():
 def test_white_cracks_on_an_overexposed_background_are_found():
     # White cracks on a near-white sky have a Weber contrast of a few percent, below the
     # fixed threshold floor; they stand far above the noise, so the floor comes down.
-    import cv2
-
     rng = np.random.default_rng(3)
     img = np.full((480, 640), 232.0)
     c = np.array([330.0, 250.0])
-    for a in np.linspace(0, 2 * np.pi, 9, endpoint=False) + 0.2:
-        r = np.linspace(12, 300, 40)
-        wig = np.cumsum(rng.normal(0, 0.01, r.size))
-        pts = c + np.c_[np.cos(a + wig), np.sin(a + wig)] * r[:, None]
-        cv2.polylines(img, [pts.astype(np.int32)], False, 255.0, 2, cv2.LINE_AA)
+    _wiggly_star(img, c, np.linspace(0, 2 * np.pi, 9, endpoint=False) + 0.2,
+                 np.linspace(12, 300, 40), rng, 255.0)
     img = (img + rng.normal(0, 0.25, img.shape)).clip(0, 255).astype(np.uint8)
     m = analyze(img)
     assert m.found, m.reason
@@ -184,12 +221,8 @@ def test_a_few_light_cracks_among_dark_ones_are_counted():
     rng = np.random.default_rng(4)
     img = np.full((480, 640), 200.0)
     c = np.array([320.0, 240.0])
-    for i, a in enumerate(np.linspace(0, 2 * np.pi, 14, endpoint=False) + 0.1):
-        r = np.linspace(14, 260, 40)
-        wig = np.cumsum(rng.normal(0, 0.01, r.size))
-        pts = c + np.c_[np.cos(a + wig), np.sin(a + wig)] * r[:, None]
-        cv2.polylines(img, [pts.astype(np.int32)], False, 235.0 if i % 5 == 2 else 110.0, 2,
-                      cv2.LINE_AA)
+    _wiggly_star(img, c, np.linspace(0, 2 * np.pi, 14, endpoint=False) + 0.1,
+                 np.linspace(14, 260, 40), rng, lambda i: 235.0 if i % 5 == 2 else 110.0)
     cv2.circle(img, (320, 240), 12, 230.0, -1)
     img = (img + rng.normal(0, 1.5, img.shape)).clip(0, 255).astype(np.uint8)
     assert analyze(img, center=tuple(c)).n_radial == 14
@@ -264,3 +297,34 @@ def test_dicing_square_stays_on_the_fragmented_glass():
     overlap = max(0, min(x + w, 560) - max(x, 380)) * max(0, min(y + h, 330) - max(y, 150))
     assert overlap < 0.15 * w * h
     assert m.dicing["count"] >= 10
+
+
+def test_faint_cracks_locate_the_impact_among_strong_scene_lines():
+    """Twelve faint cracks (a 1-px line 16 % darker, blurred: below the high threshold that
+    seeds the crack mask) and ten strong straight scene lines that do not meet at the impact.
+    The skeleton holds little more than the scene lines, so the centre voted by it is far off;
+    the ridge crests above the low threshold hold the faint cracks and find the impact."""
+    import cv2
+
+    from glassfrac.photo._center import find_center
+    from glassfrac.photo._cracks import crack_map
+
+    for seed in (1, 2):
+        rng = np.random.default_rng(seed)
+        img = np.full((480, 640), 150.0)
+        c = np.array([350.0, 230.0])
+        _wiggly_star(img, c, np.linspace(0, 2 * np.pi, 12, endpoint=False) + 0.3,
+                     np.linspace(15, 320, 60), rng, 126.0, thickness=1, shift=4)
+        for _ in range(10):
+            p = rng.uniform([0, 0], [640, 480])
+            b = rng.uniform(0, np.pi)
+            q = p + rng.uniform(60, 140) * np.array([np.cos(b), np.sin(b)])
+            cv2.line(img, tuple(int(v) for v in p), tuple(int(v) for v in q), 110.0, 2,
+                     cv2.LINE_AA)
+        img = cv2.GaussianBlur(img, (0, 0), 0.7)
+        img = (img + rng.normal(0, 2.0, img.shape)).clip(0, 255) / 255.0
+        cm = crack_map(img.astype(np.float32))
+        from_skeleton = find_center(cm.skeleton, cm.ux, cm.uy)
+        from_crests = find_center(cm.crests, cm.ux, cm.uy, support_from=cm.skeleton)
+        assert np.hypot(*(np.subtract(from_skeleton.xy, c))) > 50
+        assert np.hypot(*(np.subtract(from_crests.xy, c))) < 4

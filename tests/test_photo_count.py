@@ -74,4 +74,62 @@ def test_a_photo_of_light_cracks_gets_a_light_only_crack_map():
         assert min(light, dark) <= 0.01 * max(light, dark), (light, dark)
         assert max(light, dark) > 0.95 * cm.mask.sum(), (light, dark)
         signs.append(light > dark)
+        assert cm.polarity_mode == ("light" if light > dark else "dark")
     assert any(signs) and not all(signs)  # both kinds were drawn
+
+
+def test_side_lobe_rule_only_where_both_polarities_compete():
+    """A thin crack 4 px beside one three times stronger. Where both polarities are kept, a
+    weak crest beside a much stronger one is the strong one's side lobe and is dropped; in a
+    one-polarity crack map there are no such lobes (they have the other sign), so the thin
+    crack's crest counts."""
+    from glassfrac.photo._count import _peak_band
+
+    h = w = 241
+    c = (120.0, 120.0)
+    lines = np.zeros((h, w), np.float32)
+    for a, amp in ((0.5, 1.0), (2.2, 1.0), (3.9, 1.0), (5.3, 1.0)):
+        p1 = (int(round(c[0] + 115 * np.cos(a))), int(round(c[1] + 115 * np.sin(a))))
+        cv2.line(lines, (int(c[0]), int(c[1])), p1, amp, 1, cv2.LINE_AA)
+    # the thin, weaker one: parallel to the first, 4 px to its side
+    a = 0.5
+    n = np.array([-np.sin(a), np.cos(a)]) * 4.0
+    q0 = np.array(c) + 20 * np.array([np.cos(a), np.sin(a)]) + n
+    q1 = np.array(c) + 115 * np.array([np.cos(a), np.sin(a)]) + n
+    thin = np.zeros_like(lines)
+    cv2.line(thin, tuple(int(round(v)) for v in q0), tuple(int(round(v)) for v in q1), 1.0, 1,
+             cv2.LINE_AA)
+    ridge = cv2.GaussianBlur(lines, (0, 0), 1.0) * 0.3 + cv2.GaussianBlur(thin, (0, 0), 1.0) * 0.1
+    counts = {}
+    for lobes in (True, False):
+        band, crests = _peak_band(ridge, c, 80.0, 504, 50, 80, 0.01, lobes=lobes)
+        counts[lobes] = _tracks(band, 0.5, crests=crests)[0]
+    assert counts == {True: 4, False: 5}
+
+
+
+def test_counting_circles_are_kept_inside_the_photo():
+    """An impact 150 px from the photo's edge with a crushed zone measured too wide (faint
+    cracks start late in the crack map): the counting circles would mostly leave the photo.
+    They are brought in to stay at least FIT_INSIDE inside it, with a warning, and count there."""
+    from glassfrac.photo._count import FIT_INSIDE, count_cracks
+
+    img = np.full((480, 640), 0.6, np.float32)
+    c = (150.0, 240.0)
+    angles = np.linspace(0, 2 * np.pi, 10, endpoint=False) + 0.2
+    for a in angles:
+        p1 = (int(round(c[0] + 600 * np.cos(a))), int(round(c[1] + 600 * np.sin(a))))
+        cv2.line(img, (int(c[0]), int(c[1])), p1, 0.3, 1, cv2.LINE_AA)
+    rng = np.random.default_rng(1)
+    img = np.clip(img + rng.normal(0, 0.003, img.shape), 0, 1).astype(np.float32)
+    cm = crack_map(img)
+    counts = count_cracks(cm.skeleton, cm.mask, cm.ux, cm.uy, cm.texture, c, crushed_radius=70.0,
+                          ridge=cm.ridge_fine, ridge_floor=cm.threshold[1])
+    assert counts.valid_fraction >= FIT_INSIDE
+    # unfitted, the annulus would run from 2.5 crushed radii (+1 % of the short side) to
+    # 1.5 times that (+2 %): out to 280 px
+    r_out = 1.5 * (2.5 * 70.0 + 4.8) + 9.6
+    assert counts.count_radii[1] < r_out - 50
+    assert any("brought in" in w for w in counts.warnings)
+    # scaled up from the part of the circles inside the photo (8 or 9 of the 10 cross it)
+    assert abs(counts.n_radial - 10) <= 1

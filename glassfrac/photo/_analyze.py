@@ -33,6 +33,16 @@ MIN_FOUND_RADIALS = 2
 # radials leave exactly opposite with no crushed glass, which rendered ones do not do.)
 LINE_OPPOSITE = 0.1
 LINE_COHERENT = 0.9
+# How far the best centre must stand out of the coarse voting grid (its score above the grid's
+# median, in median absolute deviations: _center.Center.prominence) for a found centre to be
+# an impact. The support test alone (the share of crack pixels pointing at it) passed 16 of 36
+# crack-free photos (scikit-image's sample scenes, sharp and blurred by 2 px) as stars with
+# made-up counts; with this, 2 of 36 (both views of "rocket"). On 40 dev photos per level
+# the easy and medium ones were 5.5 and 3.8 spreads out or more (10th percentile); hard ones
+# lost 5 of their 25 centres within 10 px (and 3 of the 6 wrong ones), extreme ones 0 of 7
+# (and 17 of 19 wrong ones: counts around a wrong centre, which agreed with the truth only by
+# chance).
+MIN_PROMINENCE = 2.5
 
 
 @dataclasses.dataclass
@@ -156,7 +166,7 @@ def analyze(
 
         m.fragments, m.dicing = fragment_stats(cm, pixel_scale=pixel_scale, center=center)
     if center is None:
-        c = find_center(cm.skeleton, cm.ux, cm.uy)
+        c = find_center(cm.crests, cm.ux, cm.uy, support_from=cm.skeleton)
         if c is None:
             m.reason = "no straight crack pieces to locate an impact: not a star crack pattern"
             return _done(m, t0)
@@ -172,7 +182,8 @@ def analyze(
         wc = (cx * scale, cy * scale)
     m.center_xy = (wc[0] / scale, wc[1] / scale)
     counts = count_cracks(cm.skeleton, cm.mask, cm.ux, cm.uy, cm.texture, wc,
-                          ridge=cm.ridge_fine, ridge_floor=cm.threshold[1])
+                          ridge=cm.ridge_fine, ridge_floor=cm.threshold[1],
+                          lobes=cm.polarity_mode == "both")
     if keep_debug:
         m.debug["counts"] = counts
         m.debug["center"] = wc
@@ -191,6 +202,13 @@ def analyze(
             f"the crack pieces do not converge on one point (only {100 * m.center_support:.0f}% "
             "point at or circle the best centre): no star pattern found; give --center to count "
             "anyway"
+        )
+        return _done(m, t0)
+    if center is None and c.prominence < MIN_PROMINENCE:
+        m.reason = (
+            "the crack pieces point at no one place much more than at others (the best centre "
+            f"stands out of the voting grid by {c.prominence:.1f} spreads, an impact by at "
+            f"least {MIN_PROMINENCE:g}): no star pattern found; give --center to count anyway"
         )
         return _done(m, t0)
     if counts.valid_fraction < 0.6:

@@ -5,9 +5,13 @@ do in an oblique view (a perspective maps lines through a point to lines through
 ring cracks run across the rays, so their normals point at it (a break with few radials and
 many rings, as in PMMA, is located by its rings). Scene edges, text and boxes give line
 elements too, but they do not all point at one place. The score of a candidate centre is how
-sharply the skeleton's line elements (directions from the Hessian of the crack map) line up
+sharply the line elements (the crack map's ridge crests, directions from its Hessian) line up
 with the rays from it (or across them), counted per direction sector so that votes from all
-round beat as many from one line; the best candidate of a grid is refined around itself.
+round beat as many from one line; the best candidate of a grid is refined around itself. The
+votes come from every ridge crest above the low threshold, not only from the skeleton of the
+crack mask: a faint crack seldom reaches the high threshold that seeds the mask, but its
+crests still point at the impact. Where the skeleton itself points at that centre (a clean
+photo), it has the last word on the centre's last few pixels.
 :func:`segments` gives the straight pieces (OpenCV's probabilistic Hough transform) that the
 overlay draws.
 """
@@ -29,6 +33,15 @@ N_SECTORS = 12  # direction sectors around a candidate centre (30 deg each)
 # easy and medium ones were unchanged, hard ones within 10 px 0.50 at 0.5 against 0.43 at 1
 # and without.
 RING_WEIGHT = 0.5
+# Votes from the ridge crests rather than the skeleton, with the polish below: on 60 dev
+# photos per level (seeds 962000-962059) the centre came within 10 px on 0.67 of the hard
+# ones against 0.43 from the skeleton, on 0.25 of the extreme ones against 0.07, on 0.95 of the
+# medium ones against 0.93, and on all easy ones. The faint crests of a clean photo pull the
+# centre a few px off, and counts with it: where at least POLISH_SUPPORT of the skeleton
+# points at the centre, it is refined once more on the skeleton, within +-1.5 diag / POLISH
+# (150 easy dev photos: exact count 0.947 without this, 0.967 with it).
+POLISH = 160.0
+POLISH_SUPPORT = 0.5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,6 +55,7 @@ class Center:
     n_lines: int
     tolerance: float
     ring_support: float = 0.0
+    prominence: float = 0.0
 
 
 def segments(skeleton: np.ndarray) -> np.ndarray:
@@ -59,39 +73,49 @@ def segments(skeleton: np.ndarray) -> np.ndarray:
     return lines.reshape(-1, 4).astype(np.float64)
 
 
+def _elements(pixels: np.ndarray, ux, uy, max_points: int):
+    """Up to about ``max_points`` of the True pixels of ``pixels`` (evenly strided) and their
+    line directions: (x, y, ux, uy) float32 arrays, or None with fewer than 30 pixels."""
+    ys, xs = np.nonzero(pixels)
+    if len(xs) < 30:
+        return None
+    stride = max(1, len(xs) // max_points)
+    ys, xs = ys[::stride], xs[::stride]
+    return (xs.astype(np.float32), ys.astype(np.float32), ux[ys, xs].astype(np.float32),
+            uy[ys, xs].astype(np.float32))
+
+
 def find_center(
     skeleton: np.ndarray,
     ux: np.ndarray,
     uy: np.ndarray,
     *,
     max_points: int = 2500,
+    support_from: np.ndarray | None = None,
 ) -> Center | None:
     """The point the crack line elements converge on, or None without enough crack pixels.
 
-    Each skeleton pixel is a line element (its Hessian direction). A candidate centre scores
-    ``cos(angle)**8 + RING_WEIGHT * sin(angle)**8`` between each element and the ray from the
-    candidate to it (along the ray: a radial; across it: a ring), so only precise alignment
-    counts; the votes are summed per 30 deg sector around the candidate and
-    the sectors' square roots added, so that votes from many directions (an impact) beat as
-    many from one line. A coarse grid over the photo is
-    refined twice around its best cell.
+    Each pixel of ``skeleton`` (crack centre lines or crests) is a line element (its Hessian
+    direction). A candidate centre scores ``cos(angle)**8 + RING_WEIGHT * sin(angle)**8``
+    between each element and the ray from the candidate to it (along the ray: a radial; across
+    it: a ring), so only precise alignment counts; the votes are summed per 30 deg sector
+    around the candidate and the sectors' square roots added, so that votes from many
+    directions (an impact) beat as many from one line. A coarse grid over the photo is
+    refined three times around its best cell. ``support`` and ``ring_support`` of the result
+    are measured on the pixels of ``support_from`` when given (the crack skeleton, when the
+    votes came from fainter line elements), else on those that voted.
     """
-    ys, xs = np.nonzero(skeleton)
-    if len(xs) < 30:
+    el = _elements(skeleton, ux, uy, max_points)
+    if el is None:
         return None
     h, w = skeleton.shape
     diag = math.hypot(h, w)
-    stride = max(1, len(xs) // max_points)
-    px = np.stack([xs[::stride], ys[::stride]], axis=1).astype(np.float32)
-    u = np.stack([ux[ys[::stride], xs[::stride]], uy[ys[::stride], xs[::stride]]], axis=1)
     r_min = 0.02 * diag
-
-    x, y = px[:, 0], px[:, 1]
-    ux_, uy_ = u[:, 0].astype(np.float32), u[:, 1].astype(np.float32)
     r_min2 = np.float32(r_min * r_min)
     inv = np.float32(1.0 / (0.25 * diag))
 
-    def score(cands: np.ndarray, sectors: bool) -> np.ndarray:
+    def score(cands: np.ndarray, sectors: bool, el) -> np.ndarray:
+        x, y, ux_, uy_ = el
         out = np.empty(len(cands), np.float32)
         for i in range(0, len(cands), 128):
             c = cands[i:i + 128].astype(np.float32)
@@ -116,25 +140,48 @@ def find_center(
             out[i:i + 128] = acc / np.sqrt(np.maximum(wgt.sum(-1), 1e-6))
         return out
 
+    def refine(best, step, rounds, el):
+        for _ in range(rounds):
+            offs = np.linspace(-1.5 * step, 1.5 * step, 9)
+            cands = (best + np.stack(np.meshgrid(offs, offs), -1).reshape(-1, 2)).astype(np.float32)
+            # Near the winner the plain mean is sharper than the sector sum.
+            best = cands[int(np.argmax(score(cands, False, el)))]
+            step /= 4.0
+        return best, step
+
     step = diag / 40.0
     gx = np.arange(step / 2, w, step)
     gy = np.arange(step / 2, h, step)
     cands = np.stack(np.meshgrid(gx, gy), -1).reshape(-1, 2).astype(np.float32)
-    best = cands[int(np.argmax(score(cands, True)))]
-    for _ in range(3):
-        offs = np.linspace(-1.5 * step, 1.5 * step, 9)
-        cands = (best + np.stack(np.meshgrid(offs, offs), -1).reshape(-1, 2)).astype(np.float32)
-        # Near the winner the plain mean is sharper than the sector sum.
-        s = score(cands, False)
-        best = cands[int(np.argmax(s))]
-        step /= 4.0
-    v = px - best
-    d = np.sqrt((v * v).sum(-1)) + 1e-6
-    cos = np.abs((v * u).sum(-1)) / d
-    far = d > r_min
-    # Support: the share of crack pixels aligned with the rays within 18 deg; ring support:
-    # across them within 18 deg (a fifth of them either way, for directions at random).
-    support = float((cos[far] > 0.95).mean()) if far.any() else 0.0
-    ring_support = float((cos[far] < 0.31).mean()) if far.any() else 0.0
-    return Center((float(best[0]), float(best[1])), support, int(far.sum()), float(step),
-                  ring_support)
+    grid = score(cands, True, el)
+    best = cands[int(np.argmax(grid))]
+    # How far the best cell stands out of the others: an impact is a sharp peak, the best
+    # point of a scene's edges a mild one.
+    med = float(np.median(grid))
+    mad = float(np.median(np.abs(grid - med))) + 1e-9
+    prominence = (float(grid.max()) - med) / mad
+    best, step = refine(best, step, 3, el)
+    if support_from is not None:
+        el = _elements(support_from, ux, uy, max_points)
+        if el is None:
+            return Center((float(best[0]), float(best[1])), 0.0, 0, float(step), 0.0, prominence)
+    px = np.stack(el[:2], axis=1)
+    u = np.stack(el[2:], axis=1)
+
+    def supports(best):
+        v = px - best
+        d = np.sqrt((v * v).sum(-1)) + 1e-6
+        cos = np.abs((v * u).sum(-1)) / d
+        far = d > r_min
+        # Support: the share of crack pixels aligned with the rays within 18 deg; ring support:
+        # across them within 18 deg (a fifth of them either way, for directions at random).
+        if not far.any():
+            return 0.0, 0.0, 0
+        return float((cos[far] > 0.95).mean()), float((cos[far] < 0.31).mean()), int(far.sum())
+
+    support, ring_support, n_far = supports(best)
+    if support_from is not None and POLISH and support >= POLISH_SUPPORT:
+        best, step = refine(best, diag / POLISH, 2, el)
+        support, ring_support, n_far = supports(best)
+    return Center((float(best[0]), float(best[1])), support, n_far, float(step), ring_support,
+                  prominence)

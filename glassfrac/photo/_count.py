@@ -6,7 +6,8 @@ outwards (radial and branch cracks) and drops rings, scene edges across the rays
 without relying on crack directions (unreliable where wide cracks crowd near the impact).
 Inside the crushed zone the radials cannot be told apart, so its edge is where the long
 radial tracks begin. The radial count is the number of tracks through an annulus a little
-outside it, 2.5 crushed-zone radii out. There the continuous ridge strength at the fine
+outside it, 2.5 crushed-zone radii out (nearer, where that would take it out of the photo).
+There the continuous ridge strength at the fine
 scales (not the skeleton) is read along each circle with bilinear samples, after a grey
 opening by short segments along the radius or slanted from it (a thin crack at an angle to the
 radius survives), and each circle's crests mark where a crack crosses it (peaks of that
@@ -62,7 +63,10 @@ LINK_PX = 4.0
 # A crest within LOBE_PX [px of arc] of one LOBE_RATIO times stronger is the ridge filter's
 # side lobe of that crack. (10 px cost more true crests of thin cracks beside thick ones than
 # it removed lobes: on 40 easy dev photos 11 true crests lost against 4 at 5 px, for one more
-# false crest kept.)
+# false crest kept.) The lobes have the other polarity, so the rule applies only where the
+# crack map keeps both: in a one-polarity map it only dropped thin cracks a few px beside
+# thick ones (150 easy dev photos, given centre: exact 0.927 with it, 0.953 without; medium
+# and hard ones unchanged).
 LOBE_PX = 5.0
 LOBE_RATIO = 2.5
 # The count is read where it holds over the widest range of radii (see _tracks), each
@@ -72,6 +76,12 @@ LOBE_RATIO = 2.5
 # photos (seeds 962000-962149, given centre) 0.873 were exact; read on the longest stretch,
 # 0.920, and counting the crests rather than the band's runs, medium went from 0.653 to 0.693.
 PLATEAU_WIN = 5
+# The counting annulus is brought in until its outer circle lies at least FIT_INSIDE inside the
+# photo. Faint cracks start late in the crack map, so the crushed zone came out 2-3 times too
+# wide on many extreme photos and the annulus left the photo ("counting circles outside": 13
+# of 50 extreme dev photos). On 100 dev photos (found centre), extreme: found 0.53 -> 0.66,
+# within max(1, 15 %) 0.16 -> 0.21; hard: 0.36 -> 0.38.
+FIT_INSIDE = 0.8
 
 
 @dataclasses.dataclass
@@ -131,11 +141,14 @@ def count_cracks(
     crushed_radius: float | None = None,
     ridge: np.ndarray | None = None,
     ridge_floor: float | None = None,
+    lobes: bool = True,
 ) -> Counts:
     """Count cracks on circles around ``center`` (x, y) [working px]; ``crushed_radius`` [px]
     overrides the measured crushed zone. With ``ridge`` (the continuous ridge strength) and
     ``ridge_floor`` (its low hysteresis threshold, same units) the radial count reads the
-    crests of the ridge along the circles instead of the skeleton."""
+    crests of the ridge along the circles instead of the skeleton; ``lobes`` drops weak
+    crests beside much stronger ones as their side lobes (for a crack map of both
+    polarities)."""
     import cv2
 
     h, w = skeleton.shape
@@ -180,11 +193,26 @@ def count_cracks(
     # Far enough out that crowded radials are apart, close enough that few have branched.
     r_in = max(COUNT_GAP * crushed_radius + 0.01 * short, r_a + 0.005 * short)
     r_out = 1.5 * r_in + 0.02 * short
+    if FIT_INSIDE:
+        # Circles that leave the photo cannot be counted on. Where the crushed zone's edge
+        # puts them out of it (faint cracks start late in the crack map), they come in to the
+        # largest that stay mostly inside.
+        r_fit = _largest_inside(center, (h, w), FIT_INSIDE)
+        if r_out > r_fit:
+            r_new = max((r_fit - 0.02 * short) / 1.5, r_a + 0.005 * short)
+            if r_new < r_in:
+                r_in = r_new
+                r_out = 1.5 * r_in + 0.02 * short
+                warnings.append(
+                    "the crushed zone's edge puts the counting circles outside the photo; they "
+                    "were brought in to stay in it (the count is read nearer the impact)"
+                )
     pol, ins = _radial_polar(crack_u8, center, r_out)
     n_theta = pol.shape[0]
     lo_c, hi_c = int(math.floor(r_in)), int(math.ceil(r_out))
     if ridge is not None and ridge_floor is not None:
-        band, crests = _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, ridge_floor)
+        band, crests = _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, ridge_floor,
+                                  lobes=lobes)
     else:
         band = pol[:, lo_c:hi_c + 1].astype(np.uint8)
         crests = None
@@ -241,6 +269,21 @@ def count_cracks(
     )
 
 
+def _largest_inside(center, shape, share: float) -> float:
+    """The largest radius [px] whose circle around ``center`` lies at least ``share`` inside
+    an image of ``shape`` (rows, cols)."""
+    h, w = shape
+    cx, cy = center
+    t = np.linspace(0, 2 * np.pi, 720, endpoint=False)
+    r = np.arange(2.0, math.hypot(h, w), 2.0)[:, None]
+    x = cx + r * np.cos(t)
+    y = cy + r * np.sin(t)
+    inside = ((x >= 0) & (y >= 0) & (x < w) & (y < h)).mean(axis=1) >= share
+    # the first circle that leaves the photo by more than the share ends the search
+    n = len(r) if inside.all() else int(np.argmin(inside))
+    return float(r[n - 1, 0]) if n > 0 else 1.0
+
+
 def _polar(img: np.ndarray, center, r_max: float, n_theta: int):
     """``img`` resampled on circles: (n_theta, radius [1 px]) arrays of the values and of
     whether each sample lies inside the image. (``cv2.warpPolar`` leaves the samples outside
@@ -288,7 +331,8 @@ def _radial_opening(pol: np.ndarray, length: int = 5, max_slope: int = 2) -> np.
     return best
 
 
-def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor) -> tuple[np.ndarray, np.ndarray]:
+def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor, *, lobes: bool = True
+               ) -> tuple[np.ndarray, np.ndarray]:
     """Where the ridge crests cross each circle of the annulus: (n_theta, radius) masks of
     the peaks of the ridge strength along each circle, sampled bilinearly (a thin crack that
     the rounded samples of a skeleton step over still raises the profile) after the slanted
@@ -320,9 +364,10 @@ def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor) -> tuple[np.nda
         strong = hts >= 2.0 * floor
         if strong.any():
             keep = hts >= PEAK_REL * float(np.median(hts[strong]))
-            # A filter's side lobe: a weak crest beside a much stronger one.
-            near = np.abs(pk[:, None] - pk[None, :]) <= LOBE_PX * rows_per_px
-            keep &= ~(near & (hts[None, :] > LOBE_RATIO * hts[:, None])).any(axis=1)
+            if lobes:
+                # A filter's side lobe: a weak crest beside a much stronger one.
+                near = np.abs(pk[:, None] - pk[None, :]) <= LOBE_PX * rows_per_px
+                keep &= ~(near & (hts[None, :] > LOBE_RATIO * hts[:, None])).any(axis=1)
             pk, hts = pk[keep], hts[keep]
         pk = pk - pad
         pk = np.unique(pk[(pk >= 0) & (pk < n_theta)])

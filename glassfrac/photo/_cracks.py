@@ -68,7 +68,10 @@ class CrackMap:
     down; sign arbitrary), ``polarity`` +1 for light cracks, -1 for dark ones, 0 elsewhere;
     ``ridge_fine`` the same over the fine scales only (see :func:`crack_map`);
     ``texture`` where the image is busy with fine structure in all directions (crushed glass):
-    the smoothed total curvature at the finest scale, in units of the high threshold.
+    the smoothed total curvature at the finest scale, in units of the high threshold;
+    ``polarity_mode`` the polarities kept: ``"light"`` or ``"dark"`` (one dominates, see
+    :func:`crack_map`) or ``"both"``; ``crests`` the ridge's crest pixels (maxima across
+    the crack) above the low threshold, also where the mask has none (faint cracks).
     """
 
     gray: np.ndarray
@@ -82,6 +85,8 @@ class CrackMap:
     scale: float
     threshold: tuple[float, float]
     ridge_fine: np.ndarray | None = None
+    polarity_mode: str = "both"
+    crests: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -264,11 +269,17 @@ def crack_map(
     # Centre lines from the ridge itself (its maxima across the crack, as in Steger's line
     # detector) rather than from the mask's shape: where cracks crowd near the impact their
     # masks merge into one blob, but each keeps its own ridge crest.
-    crest = _crest(ridge, ux, uy) & mask
+    ridge_crest = _crest(ridge, ux, uy)
+    # The faint line elements: crests above the low threshold, in the mask or not (a faint
+    # crack's crest rarely reaches the high threshold that seeds the mask, but its direction
+    # still points at the impact: the centre is located from these).
+    faint = ridge_crest & (ridge > low)
+    crest = ridge_crest & mask
     crest = cv2.morphologyEx(crest.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
     skeleton = skeletonize(crest.astype(bool) & mask)
     pol = np.where(mask, pol, 0).astype(np.int8)
-    return CrackMap(gray, ridge, mask, skeleton, ux, uy, pol, texture, scale, (high, low), fine)
+    return CrackMap(gray, ridge, mask, skeleton, ux, uy, pol, texture, scale, (high, low), fine,
+                    polarity, faint)
 
 
 def _dominant_polarity(bright: np.ndarray, dark: np.ndarray, high: float) -> str:

@@ -71,8 +71,12 @@ def render_overlay(measurement) -> np.ndarray:
     fs = max(0.4, img.shape[1] / 1800)
     y = int(28 * fs / 0.6)
     for text in lines:
-        for chunk in _wrap(text, int(img.shape[1] / (11 * fs))):
-            cv2.putText(img, chunk, (10, y), cv2.FONT_HERSHEY_SIMPLEX, fs, (0, 0, 0), 4, cv2.LINE_AA)
+        for chunk in _wrap(text, img.shape[1] - 20, fs):
+            # A dark outline from the same thin strokes shifted around (a thicker stroke would
+            # also space the letters wider, and its text would run past the white one).
+            for dx, dy in ((-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)):
+                cv2.putText(img, chunk, (10 + 2 * dx, y + 2 * dy), cv2.FONT_HERSHEY_SIMPLEX, fs,
+                            (0, 0, 0), 1, cv2.LINE_AA)
             cv2.putText(img, chunk, (10, y), cv2.FONT_HERSHEY_SIMPLEX, fs, (255, 255, 255), 1,
                         cv2.LINE_AA)
             y += int(24 * fs / 0.6)
@@ -80,10 +84,16 @@ def render_overlay(measurement) -> np.ndarray:
     return img
 
 
-def _wrap(text: str, width: int) -> list[str]:
+def _wrap(text: str, width: int, scale: float) -> list[str]:
+    """``text`` in lines no wider than ``width`` [px] as OpenCV draws them at ``scale``."""
+    import cv2
+
+    def fits(t):
+        return cv2.getTextSize(t, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)[0][0] <= width
+
     out, line = [], ""
     for word in text.split():
-        if line and len(line) + 1 + len(word) > width:
+        if line and not fits(f"{line} {word}"):
             out.append(line)
             line = word
         else:
