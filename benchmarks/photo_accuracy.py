@@ -4,7 +4,9 @@ Patterns come from the JAX generator (glassfrac.pattern.generate) with radial co
 0-3 rings; each is rendered by glassfrac.photo.synth at every difficulty level. The seeds
 (SEED0 and up) were never used while the analysis was developed (see the note at SEED0). Reports per level: exact radial count, within +-1, within +-15 %,
 within max(1, 15 %), centre error [px], exact ring count, and on crack-free photos how many
-are reported as stars. Writes
+are reported as stars, and the share within max(1, 15 %) by the visibility of the cracks
+(render_photo's ``visibility``: the median over the counted crossings of the crack's signal
+over the noise and the clutter around it), over all levels together. Writes
 benchmarks/results/photo_accuracy.json. With ``--true-centre easy,medium`` the photos of those
 levels are also analysed with the true centre given: a diagnostic that separates the errors of
 the count from those of the centre (reported as ``given_centre`` per level).
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import platform
 import time
 from pathlib import Path
@@ -55,6 +58,8 @@ SEED0 = 7_450_000
 # measured on the same held-out seeds. Seeds 930000-930029 were the dev set of rework 4
 # (ridge-crest counting); 920000-920029 were used in rework 3 (dev set), 900000-900039 while
 # reworking the counting (rework 2); earlier development used 0-99, 1000-1099 and 5000-5099.
+# Bin edges of the visibility report (see main).
+VISIBILITY_BINS = [0.0, 2.0, 3.0, 4.5, 7.0, float("inf")]
 
 
 def main():
@@ -97,7 +102,7 @@ def main():
                      if m.count_radius_px is not None else None)
             rec = {"seed": seed, "truth": t_n, "truth_fixed_radius": truth["n_radial"],
                    "truth_all_crossings": t_all,
-                   "rings_truth": truth["n_rings"],
+                   "rings_truth": truth["n_rings"], "visibility": truth["visibility"],
                    "found": m.found, "n": m.n_radial, "rings": m.n_rings, "seconds": m.seconds}
             if m.center_xy is not None:
                 rec["center_err"] = float(np.hypot(*np.subtract(m.center_xy, truth["center_xy"])))
@@ -136,6 +141,23 @@ def main():
               f"+-1 {s['within_1']:.2f} +-15% {s['within_15pct']:.2f} "
               f"max(1,15%) {s['within_max_1_15pct']:.2f} centre {s['center_err_px_median']:.1f}px "
               f"(p90 {s['center_err_px_p90']:.1f}, missing {s['center_missing']:.2f}) rings {s['rings_exact']:.2f}")
+    # How the count fares with the visibility of the cracks, whatever the level: where the
+    # figures fall (and a level's mix of visibilities) says what a photo must show to be
+    # counted.
+    edges = VISIBILITY_BINS
+    by_vis, shown = [], []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        sel = {lv: [r for r in recs if lo <= r["visibility"] < hi] for lv, recs in results.items()}
+        ok = [r["n"] is not None and abs(r["n"] - r["truth"]) <= max(1, 0.15 * r["truth"])
+              for recs in sel.values() for r in recs]
+        by_vis.append({"visibility": [lo, hi if math.isfinite(hi) else None], "photos": len(ok),
+                       "within_max_1_15pct": float(np.mean(ok)) if ok else None,
+                       "levels": {lv: len(recs) for lv, recs in sel.items()}})
+        shown.append(f"[{lo:g}, {hi:g}) n={len(ok)} " + (f"{np.mean(ok):.2f}" if ok else "-"))
+    summary["by_visibility"] = by_vis
+    for lv, recs in results.items():
+        summary[lv]["visibility_median"] = float(np.median([r["visibility"] for r in recs]))
+    print("within max(1,15%) by visibility, all levels: " + ", ".join(shown))
     for lv, recs in given.items():
         t = np.array([r["truth"] for r in recs], float)
         n = np.array([r["n"] if r["n"] is not None else -99 for r in recs], float)

@@ -45,6 +45,26 @@ def test_touching_crossings_count_once():
     assert truth_crossings(truth, 200.0) == 3
 
 
+def test_visibility_measures_the_cracks_against_their_surroundings():
+    pat = handmade_star(4, n_radial=8, n_rings=1, branch_prob=0.0)
+    kw = dict(seed=3, level="easy", size=(240, 320))
+    _, t = render_photo(pat, **kw)
+    # One visibility per counted crossing; on this easy-to-see photo every crack stands well
+    # above its surroundings.
+    assert len(t["crossing_visibility"]) == t["n_radial"] == 8
+    assert t["visibility"] == pytest.approx(np.median(t["crossing_visibility"]))
+    assert min(t["crossing_visibility"]) > 3
+    # Fainter cracks or more noise (the same photo otherwise, the same geometry): less
+    # visible; cracks drawn with no contrast at all: nothing to see.
+    faint = render_photo(pat, **kw, overrides={"contrast": (0.05, 0.05)})[1]
+    noisy = render_photo(pat, **kw, overrides={"noise": (0.08, 0.08)})[1]
+    for other in (faint, noisy):
+        assert other["visibility"] < 0.7 * t["visibility"]
+        assert other["n_radial"] == t["n_radial"] and other["center_xy"] == t["center_xy"]
+    gone = render_photo(pat, **kw, overrides={"contrast": (0.0, 0.0)})[1]
+    assert max(gone["crossing_visibility"]) == 0.0
+
+
 def test_bad_arguments():
     pat = handmade_star(0, n_radial=5, n_rings=0)
     with pytest.raises(GlassfracError, match="level"):

@@ -11,8 +11,9 @@ become ellipses), text, boxes and watermarks stamped on the image, blur, sensor 
 compression. :data:`LEVELS` goes from ``"easy"`` to ``"extreme"``. The truth is measured on
 the rendered geometry: the impact centre in pixels, the radial count as the crossings of the
 radial and branch cracks with a circle just outside the crushed zone (what the analysis counts;
-crossings whose drawn strokes touch there are one line in the photo and count once), and the
-ring radii.
+crossings whose drawn strokes touch there are one line in the photo and count once), the
+ring radii, and how visible each counted crossing is (its signal over the noise and the clutter
+around it, see VIS_WINDOW).
 
 :func:`handmade_star` is a small NumPy star (radials, branches, rings) for tests and examples
 that do not need the JAX generator of :mod:`glassfrac.pattern`.
@@ -174,11 +175,12 @@ def render_photo(
     (rows, cols, 3) RGB, ``truth`` a dict with ``center_xy`` [px, x right, y down],
     ``n_radial`` (crack crossings of the circle of radius ``count_radius_px`` just outside the
     crushed zone), ``n_radial_pattern`` (radial cracks of that impact in the pattern),
-    ``n_rings``, ``ring_radii_px``, ``crushed_zone_radius_px``, ``cracks_px`` (the radial and
-    branch cracks as polylines [photo px], for :func:`truth_crossings`), ``px_per_m``, ``level``.
+    ``n_rings``, ``ring_radii_px``, ``crushed_zone_radius_px``, ``crossing_visibility`` (of
+    each crossing of that circle, see VIS_WINDOW) and ``visibility`` (their median),
+    ``cracks_px`` (the radial and branch cracks as polylines [photo px], for
+    :func:`truth_crossings`), ``px_per_m``, ``level``.
     """
     import cv2
-    import shapely
 
     if level not in LEVELS:
         raise GlassfracError(f"level must be one of {list(LEVELS)}, got {level!r}")
@@ -230,6 +232,11 @@ def render_photo(
     # --- cracks: light and dark layers ----------------------------------------------------
     bright = np.zeros((h, w), np.uint8)
     dark = np.zeros((h, w), np.uint8)
+    # The same layers without the counted (radial and branch) cracks of this impact: the photo
+    # made from them is the scene those cracks are seen against (for their visibility).
+    bright0 = np.zeros((h, w), np.uint8)
+    dark0 = np.zeros((h, w), np.uint8)
+    own_set = set(own_ids)
     single = rng.random() < 0.5
     widths: dict[int, float] = {}
     for index, crack in enumerate(pattern.cracks):
@@ -263,9 +270,10 @@ def render_photo(
         for seg, is_bright in pieces:
             if len(seg) < 2:
                 continue
-            layer = bright if is_bright else dark
-            cv2.polylines(layer, [np.round(seg * 16).astype(np.int32)], False,
-                          int(255 * amp), thick, cv2.LINE_AA, shift=4)
+            layers = (bright, bright0) if is_bright else (dark, dark0)
+            for layer in layers[:1] if index in own_set else layers:
+                cv2.polylines(layer, [np.round(seg * 16).astype(np.int32)], False,
+                              int(255 * amp), thick, cv2.LINE_AA, shift=4)
 
     # --- crushed zone: fine cracks and whitening ----------------------------------------
     n_fine = int(60 + 400 * (r_crush / short) * 10)
@@ -276,9 +284,11 @@ def render_photo(
         b = rng.uniform(0, 2 * np.pi)
         ln = rng.uniform(0.1, 0.5) * r_crush
         q = p + ln * np.array([math.cos(b), math.sin(b)])
-        layer = bright if rng.random() < 0.5 else dark
-        cv2.line(layer, tuple(np.round(p * 16).astype(int)), tuple(np.round(q * 16).astype(int)),
-                 int(rng.uniform(120, 255)), 1, cv2.LINE_AA, shift=4)
+        layers = (bright, bright0) if rng.random() < 0.5 else (dark, dark0)
+        value = int(rng.uniform(120, 255))
+        for layer in layers:
+            cv2.line(layer, tuple(np.round(p * 16).astype(int)), tuple(np.round(q * 16).astype(int)),
+                     value, 1, cv2.LINE_AA, shift=4)
     dist = np.hypot(xx - center[0], yy - center[1])
     whiten = np.clip(1.2 - dist / max(r_crush, 1.0), 0, 1) * rng.uniform(0.2, 0.5)
 
@@ -289,9 +299,11 @@ def render_photo(
             center + rng.normal(0, 2.5 * r_crush, 2))
         n = int(rng.integers(3, 6))
         poly = base + rng.normal(0, rng.uniform(1, 4) * short / 768, (n, 2))
-        layer = bright if rng.random() < 0.5 else dark
-        cv2.fillConvexPoly(layer, np.round(poly * 16).astype(np.int32), int(rng.uniform(80, 220)),
-                           cv2.LINE_AA, shift=4)
+        layers = (bright, bright0) if rng.random() < 0.5 else (dark, dark0)
+        value = int(rng.uniform(80, 220))
+        for layer in layers:
+            cv2.fillConvexPoly(layer, np.round(poly * 16).astype(np.int32), value, cv2.LINE_AA,
+                               shift=4)
     glint = np.zeros((h, w), np.float32)
     for _ in range(int(cfg["glints"])):
         x, y = crack_pts[rng.integers(len(crack_pts))]
@@ -301,13 +313,20 @@ def render_photo(
 
     contrast = _uniform(rng, cfg["contrast"])
     lum = bg.mean(axis=2, keepdims=True)
-    b_layer = bright.astype(np.float32)[..., None] / 255.0
-    d_layer = dark.astype(np.float32)[..., None] / 255.0
-    # Light cracks show best on dark scenes and dark cracks on light ones, as in real photos;
-    # the floor keeps both visible everywhere.
-    img = bg + contrast * b_layer * (0.4 + 0.6 * (1 - lum)) - contrast * d_layer * (0.4 + 0.6 * lum)
-    img = img * (1 - whiten[..., None]) + whiten[..., None] * rng.uniform(0.75, 0.95)
-    img = img + glint[..., None]
+
+    def lay(b, d):
+        # Light cracks show best on dark scenes and dark cracks on light ones, as in real
+        # photos; the floor keeps both visible everywhere.
+        b_layer = b.astype(np.float32)[..., None] / 255.0
+        d_layer = d.astype(np.float32)[..., None] / 255.0
+        return (bg + contrast * b_layer * (0.4 + 0.6 * (1 - lum))
+                - contrast * d_layer * (0.4 + 0.6 * lum))
+
+    # Every step from here to the camera's blur is applied to the photo and to the same photo
+    # without the counted cracks (``imgs[1]``).
+    imgs = [lay(bright, dark), lay(bright0, dark0)]
+    white = rng.uniform(0.75, 0.95)
+    imgs = [a * (1 - whiten[..., None]) + whiten[..., None] * white + glint[..., None] for a in imgs]
 
     # --- what is drawn on the photo -------------------------------------------------------
     light_marks = np.zeros((h, w), np.uint8)
@@ -327,8 +346,7 @@ def render_photo(
                       max(1, int(rng.uniform(1, 3) * short / 768)), cv2.LINE_AA)
     lm = light_marks.astype(np.float32)[..., None] / 255.0
     dm = dark_marks.astype(np.float32)[..., None] / 255.0
-    img = img * (1 - lm) + lm
-    img = img * (1 - dm)
+    imgs = [(a * (1 - lm) + lm) * (1 - dm) for a in imgs]
     if cfg["watermark"]:
         wm = np.zeros((h, w), np.uint8)
         fs = 3.0 * short / 768
@@ -336,16 +354,18 @@ def render_photo(
                     255, max(2, int(4 * fs)), cv2.LINE_AA)
         rot = cv2.getRotationMatrix2D((w / 2, h / 2), rng.uniform(-35, 35), 1.0)
         wm = cv2.warpAffine(wm, rot, (w, h)).astype(np.float32) / 255.0
-        img = img * (1 - 0.25 * wm[..., None]) + 0.25 * wm[..., None]
+        imgs = [a * (1 - 0.25 * wm[..., None]) + 0.25 * wm[..., None] for a in imgs]
 
     # --- the camera -----------------------------------------------------------------------
     vig = _uniform(rng, cfg["vignette"])
     rn = np.hypot(xx - w / 2, yy - h / 2) / math.hypot(w / 2, h / 2)
-    img = img * (1 - vig * rn**2)[..., None]
+    imgs = [a * (1 - vig * rn**2)[..., None] for a in imgs]
     sb = _uniform(rng, cfg["blur"]) * short / 768
     if sb > 0.2:
-        img = cv2.GaussianBlur(img, (0, 0), sb)
-    img = img + rng.normal(0, _uniform(rng, cfg["noise"]), img.shape).astype(np.float32)
+        imgs = [cv2.GaussianBlur(a, (0, 0), sb) for a in imgs]
+    clean, scene = imgs
+    noise = _uniform(rng, cfg["noise"])
+    img = clean + rng.normal(0, noise, clean.shape).astype(np.float32)
     out = np.clip(img * 255 + 0.5, 0, 255).astype(np.uint8)
     q = int(_uniform(rng, cfg["jpeg"]))
     ok, enc = cv2.imencode(".jpg", cv2.cvtColor(out, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, q])
@@ -356,6 +376,7 @@ def render_photo(
     cracks_px = [to_px(c.points) for c in own]
     widths_px = [float(widths[i]) for i in own_ids]
     n_cross = _crossings(cracks_px, widths_px, center, r_count)
+    vis = _visibility(clean, scene, noise, cracks_px, center, r_count)
     rings = _ring_truth(pattern, impact, to_px, center, r_crush, (h, w))
     truth = {
         "center_xy": [float(center[0]), float(center[1])],
@@ -365,6 +386,8 @@ def render_photo(
         "n_rings": len(rings),
         "ring_radii_px": rings,
         "crushed_zone_radius_px": float(r_crush),
+        "crossing_visibility": vis,
+        "visibility": float(np.median(vis)) if vis else 0.0,
         "cracks_px": [p.tolist() for p in cracks_px],
         "widths_px": widths_px,
         "px_per_m": float(scale),
@@ -375,21 +398,64 @@ def render_photo(
     return out, truth
 
 
-def _crossings(cracks_px, widths_px, center, radius: float, merge: bool = True) -> int:
-    """Visible crossings of the cracks with the circle: crossings whose strokes touch there
-    (closer along the circle than half their two widths plus 1 px) are one line in any
-    photograph of them, so they count once."""
+def _circle_hits(cracks_px, center, radius: float):
+    """Where the polylines cross the circle: per crossing (crack index, x, y) [px]."""
     import shapely
 
     circle = shapely.Point(center).buffer(radius, 512).exterior
-    angles, half = [], []
-    for pts, wd in zip(cracks_px, widths_px):
+    out = []
+    for i, pts in enumerate(cracks_px):
         hit = circle.intersection(shapely.LineString(np.asarray(pts)))
         for p in shapely.get_parts(hit) if not hit.is_empty else []:
             if p.geom_type != "Point":  # a crack running along the circle: one crossing
                 p = p.centroid
-            angles.append(math.atan2(p.y - center[1], p.x - center[0]))
-            half.append(0.5 * wd)
+            out.append((i, p.x, p.y))
+    return out
+
+
+# Visibility of a counted crossing: the crack's own signal there (the largest change it makes
+# to the gray photo within VIS_WINDOW px, after the camera's blur, before noise) over what it
+# must be told from: the sensor noise and the fine structure of everything else around it
+# (the standard deviation, over VIS_AROUND px, of the band between Gaussian blurs of 1 and 3 px
+# of the photo without the counted cracks: scene texture, flakes, fine cracks, text). About 1
+# and below, the crack is as strong as the clutter around it; a person looking for it finds it
+# only by following it from where it shows.
+VIS_WINDOW = 5
+VIS_AROUND = 21
+
+
+def _visibility(clean, scene, noise, cracks_px, center, radius) -> list[float]:
+    """Visibility (see VIS_WINDOW) of each crossing of ``cracks_px`` with the circle, in
+    the order of :func:`_circle_hits`."""
+    import cv2
+
+    weights = np.float32([0.299, 0.587, 0.114])
+    g = np.clip(clean, 0, 1) @ weights
+    g0 = np.clip(scene, 0, 1) @ weights
+    signal = cv2.dilate(np.abs(g - g0), np.ones((VIS_WINDOW, VIS_WINDOW), np.uint8))
+    band = cv2.GaussianBlur(g0, (0, 0), 1.0) - cv2.GaussianBlur(g0, (0, 0), 3.0)
+    k = (VIS_AROUND, VIS_AROUND)
+    clutter = np.sqrt(np.maximum(cv2.blur(band * band, k) - cv2.blur(band, k) ** 2, 0.0))
+    # The gray photo's noise: the luminance of three channels with independent noise.
+    floor = float(noise) * float(np.sqrt((weights**2).sum()))
+    h, w = g.shape
+    out = []
+    for _, x, y in _circle_hits(cracks_px, center, radius):
+        xi, yi = int(round(x)), int(round(y))
+        if not (0 <= xi < w and 0 <= yi < h):
+            continue
+        out.append(float(signal[yi, xi] / math.hypot(float(clutter[yi, xi]), floor, 1e-4)))
+    return out
+
+
+def _crossings(cracks_px, widths_px, center, radius: float, merge: bool = True) -> int:
+    """Visible crossings of the cracks with the circle: crossings whose strokes touch there
+    (closer along the circle than half their two widths plus 1 px) are one line in any
+    photograph of them, so they count once."""
+    angles, half = [], []
+    for i, x, y in _circle_hits(cracks_px, center, radius):
+        angles.append(math.atan2(y - center[1], x - center[0]))
+        half.append(0.5 * widths_px[i])
     if len(angles) < 2 or not merge:
         return len(angles)
     order = np.argsort(angles)
