@@ -6,7 +6,9 @@ Patterns come from the JAX generator (glassfrac.pattern.generate) with radial co
 within max(1, 15 %), centre error [px], exact ring count, and on crack-free photos how many
 are reported as stars, and the share within max(1, 15 %) by the visibility of the cracks
 (render_photo's ``visibility``: the median over the counted crossings of the crack's signal
-over the noise and the clutter around it), over all levels together. Writes
+over the noise and the clutter around it), over all levels together; and what the answer
+itself tells: the share of photos counted with no warning and how many of those counts are
+within max(1, 15 %), and how often the count's interval holds the truth. Writes
 benchmarks/results/photo_accuracy.json. With ``--true-centre easy,medium`` the photos of those
 levels are also analysed with the true centre given: a diagnostic that separates the errors of
 the count from those of the centre (reported as ``given_centre`` per level).
@@ -103,7 +105,8 @@ def main():
             rec = {"seed": seed, "truth": t_n, "truth_fixed_radius": truth["n_radial"],
                    "truth_all_crossings": t_all,
                    "rings_truth": truth["n_rings"], "visibility": truth["visibility"],
-                   "found": m.found, "n": m.n_radial, "rings": m.n_rings, "seconds": m.seconds}
+                   "found": m.found, "n": m.n_radial, "rings": m.n_rings, "seconds": m.seconds,
+                   "interval": m.n_radial_interval, "warnings": m.warnings}
             if m.center_xy is not None:
                 rec["center_err"] = float(np.hypot(*np.subtract(m.center_xy, truth["center_xy"])))
             results[lv].append(rec)
@@ -122,6 +125,11 @@ def main():
         # in centre_missing (a NaN or infinity would hide the figure).
         ce = np.array([r["center_err"] for r in recs if "center_err" in r])
         ce = ce if len(ce) else np.array([np.nan])
+        # What a user can tell from the answer alone: the counts that come with no warning,
+        # and whether the interval holds the truth.
+        found = [r for r, e in zip(recs, err) if r["found"]]
+        plain = [e <= max(1, 0.15 * r["truth"]) for r, e in zip(recs, err)
+                 if r["found"] and not r["warnings"]]
         summary[lv] = {
             "photos": len(recs),
             "found": float(np.mean([r["found"] for r in recs])),
@@ -135,12 +143,20 @@ def main():
             "center_err_px_median": float(np.median(ce)),
             "center_err_px_p90": float(np.percentile(ce, 90)),
             "rings_exact": float(np.mean([r["rings"] == r["rings_truth"] for r in recs])),
+            "no_warning": len(plain) / len(recs),
+            "no_warning_within_max_1_15pct": float(np.mean(plain)) if plain else None,
+            "interval_holds_truth": (float(np.mean([r["interval"][0] <= r["truth"] <= r["interval"][1]
+                                                    for r in found])) if found else None),
         }
         s = summary[lv]
         print(f"{lv:8s} n={s['photos']} found {s['found']:.2f} exact {s['exact']:.2f} "
               f"+-1 {s['within_1']:.2f} +-15% {s['within_15pct']:.2f} "
               f"max(1,15%) {s['within_max_1_15pct']:.2f} centre {s['center_err_px_median']:.1f}px "
               f"(p90 {s['center_err_px_p90']:.1f}, missing {s['center_missing']:.2f}) rings {s['rings_exact']:.2f}")
+        if plain:
+            print(f"{'':8s} with no warning: {s['no_warning']:.2f} of the photos, "
+                  f"{s['no_warning_within_max_1_15pct']:.2f} of them within max(1,15%); "
+                  f"interval holds the truth on {s['interval_holds_truth']:.2f} of the counts")
     # How the count fares with the visibility of the cracks, whatever the level: where the
     # figures fall (and a level's mix of visibilities) says what a photo must show to be
     # counted.
