@@ -328,3 +328,22 @@ def test_faint_cracks_locate_the_impact_among_strong_scene_lines():
         from_crests = find_center(cm.crests, cm.ux, cm.uy, support_from=cm.skeleton)
         assert np.hypot(*(np.subtract(from_skeleton.xy, c))) > 50
         assert np.hypot(*(np.subtract(from_crests.xy, c))) < 4
+
+
+def test_wide_cracks_are_counted_at_a_lower_resolution():
+    # A close-up: cracks drawn 9-12 px wide, which the fine ridge scales see as pairs of edges
+    # at the default working resolution; analysed again where they are about 3 px wide.
+    from glassfrac.photo.synth import truth_crossings
+
+    pat = handmade_star(1, n_radial=12, n_rings=1)
+    img, truth = render_photo(pat, seed=1, level="easy", overrides={"width": (9.0, 12.0)})
+    for center in (None, truth["center_xy"]):
+        m = analyze(img, center=center)
+        assert m.found and m.working_scale < 0.5, (m.reason, m.working_scale)
+        assert abs(m.n_radial - truth_crossings(truth, m.count_radius_px)) <= 1
+        assert m.crack_width_px > 7
+    # At the resolution asked for, the same photo is not counted right: the second look is
+    # what counts it.
+    m = analyze(img, max_side=1024)
+    assert m.working_scale == 1.0
+    assert not m.found or abs(m.n_radial - truth_crossings(truth, m.count_radius_px)) > 1

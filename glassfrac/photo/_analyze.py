@@ -2,8 +2,9 @@
 
 The steps of the data flow in order: gray at a working resolution, crack map, impact centre
 (found or given), counts on circles, optional tempered-glass fragment statistics; the result
-is reported in the photo's own pixels. A photo without a crack star gets ``found=False`` and a
-reason, never a made-up count.
+is reported in the photo's own pixels. A photo whose cracks come out wide at the working
+resolution (a close-up) is analysed again at a lower one (see WIDE_PX). A photo without a
+crack star gets ``found=False`` and a reason, never a made-up count.
 """
 
 from __future__ import annotations
@@ -43,6 +44,20 @@ LINE_COHERENT = 0.9
 # (and 17 of 19 wrong ones: counts around a wrong centre, which agreed with the truth only by
 # chance).
 MIN_PROMINENCE = 2.5
+# Wide cracks: the ridge filters' fine scales (up to 1.8 px) see a crack wider than about
+# WIDE_PX working px as two edges, and the count falls apart. Such a photo (a close-up) is
+# analysed again at the resolution that makes its cracks WIDE_TARGET px wide, and that answer
+# is kept where it is a clean star: found, with no warning, and WIDE_SUPPORT of the crack
+# pieces pointing at the centre (found or given). Busy scenes measure wide too (most
+# crack-free scene crops, a third of the hard dev photos), and the support test keeps them
+# out. On 24 stars of 12 radials drawn 6-8, 9-12 and 13-16 px wide on plain backgrounds, 5
+# were counted within max(1, 15 %) before and 23 after (22 with the centre given); of 72
+# crack-free scene crops, 4 were taken for stars before and after (10 taking every second
+# answer that was found); on 100 dev photos per level (seeds 962000-962099) no answer changed.
+WIDE_PX = 5.0
+WIDE_TARGET = 3.0
+WIDE_SUPPORT = 0.75
+MIN_WIDE_SIDE = 160
 
 
 @dataclasses.dataclass
@@ -79,6 +94,8 @@ class Measurement:
     dicing: dict[str, Any] | None = None
     seconds: float | None = None
     debug: Any = dataclasses.field(default=None, repr=False, compare=False)
+    # The working-resolution crack map while analyze decides on a second resolution.
+    _crack_map: Any = dataclasses.field(default=None, repr=False, compare=False)
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON record of ``glassfrac analyze --json``."""
@@ -126,16 +143,47 @@ def analyze(
     ``pixel_scale``: photo pixels per metre [px/m]; with it, tempered-glass dicing counts in
     50 mm x 50 mm squares are reported. ``tempered``: also report fragment statistics (default:
     when ``pixel_scale`` is given). ``max_side``: longest side of the working image [px]
-    (default 1024). ``keep_debug`` keeps the working maps for :func:`write_overlay`.
+    (default 1024; without it, a photo whose cracks are wide at that resolution is analysed
+    again at a lower one, see WIDE_PX). ``keep_debug`` keeps the working maps for
+    :func:`write_overlay`.
     """
+    t0 = time.perf_counter()
+    if isinstance(image, (str, Path)):
+        file = str(image) if file is None else file
+        image = load_image(image)
+    kw = dict(center=center, pixel_scale=pixel_scale, tempered=tempered, file=file,
+              keep_debug=keep_debug)
+    m = _analyze(image, max_side=max_side, **kw)
+    width = (m.crack_width_px or 0.0) * (m.working_scale or 0.0)  # [working px]
+    if max_side is None and m.fragments is None and width > WIDE_PX:
+        side = int(max(m.image_size) * m.working_scale * WIDE_TARGET / width)
+        if side >= MIN_WIDE_SIDE:
+            again = _analyze(image, max_side=side, **kw)
+            if again.found and not again.warnings and _support(again, center) >= WIDE_SUPPORT:
+                m = again
+    m._crack_map = None
+    return _done(m, t0)
+
+
+def _support(m: Measurement, center) -> float:
+    """The share of the crack pieces pointing at the centre: the found centre's support, or
+    for a given centre, measured on the crack map."""
+    from ._center import support_at
+
+    if center is None:
+        return m.center_support or 0.0
+    s = m.working_scale
+    return support_at(m._crack_map.skeleton, m._crack_map.ux, m._crack_map.uy,
+                      (m.center_xy[0] * s, m.center_xy[1] * s))
+
+
+def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug) -> Measurement:
+    """:func:`analyze` at one working resolution (``max_side``, default MAX_SIDE)."""
     from ._cracks import MAX_SIDE, crack_map, working_gray
     from ._center import find_center
     from ._count import count_cracks
 
     t0 = time.perf_counter()
-    if isinstance(image, (str, Path)):
-        file = str(image) if file is None else file
-        image = load_image(image)
     gray = to_gray(image)
     if pixel_scale is not None and not (math.isfinite(pixel_scale) and pixel_scale > 0):
         raise GlassfracError(f"pixel_scale must be > 0 px/m, got {pixel_scale!r}")
@@ -155,6 +203,7 @@ def analyze(
         m.reason = "the photo is uniform (no contrast at all): nothing to measure"
         return _done(m, t0)
     cm = crack_map(work, scale=scale)
+    m._crack_map = cm
     if keep_debug:
         m.debug = {"crack_map": cm}
     fraction = float(cm.skeleton.mean())

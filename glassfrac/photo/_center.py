@@ -165,23 +165,35 @@ def find_center(
         el = _elements(support_from, ux, uy, max_points)
         if el is None:
             return Center((float(best[0]), float(best[1])), 0.0, 0, float(step), 0.0, prominence)
-    px = np.stack(el[:2], axis=1)
-    u = np.stack(el[2:], axis=1)
-
-    def supports(best):
-        v = px - best
-        d = np.sqrt((v * v).sum(-1)) + 1e-6
-        cos = np.abs((v * u).sum(-1)) / d
-        far = d > r_min
-        # Support: the share of crack pixels aligned with the rays within 18 deg; ring support:
-        # across them within 18 deg (a fifth of them either way, for directions at random).
-        if not far.any():
-            return 0.0, 0.0, 0
-        return float((cos[far] > 0.95).mean()), float((cos[far] < 0.31).mean()), int(far.sum())
-
-    support, ring_support, n_far = supports(best)
+    support, ring_support, n_far = _supports(el, best, r_min)
     if support_from is not None and POLISH and support >= POLISH_SUPPORT:
         best, step = refine(best, diag / POLISH, 2, el)
-        support, ring_support, n_far = supports(best)
+        support, ring_support, n_far = _supports(el, best, r_min)
     return Center((float(best[0]), float(best[1])), support, n_far, float(step), ring_support,
                   prominence)
+
+
+def _supports(el, xy, r_min: float) -> tuple[float, float, int]:
+    """Support, ring support and the number of line elements ``el`` (see _elements) farther
+    than ``r_min`` [px] from ``xy``."""
+    px = np.stack(el[:2], axis=1)
+    u = np.stack(el[2:], axis=1)
+    v = px - np.asarray(xy, np.float32)
+    d = np.sqrt((v * v).sum(-1)) + 1e-6
+    cos = np.abs((v * u).sum(-1)) / d
+    far = d > r_min
+    # Support: the share of crack pixels aligned with the rays within 18 deg; ring support:
+    # across them within 18 deg (a fifth of them either way, for directions at random).
+    if not far.any():
+        return 0.0, 0.0, 0
+    return float((cos[far] > 0.95).mean()), float((cos[far] < 0.31).mean()), int(far.sum())
+
+
+def support_at(skeleton: np.ndarray, ux: np.ndarray, uy: np.ndarray, xy,
+               max_points: int = 2500) -> float:
+    """The share of the pixels of ``skeleton`` that point at ``xy`` (x, y) [px] within 18 deg
+    (as :attr:`Center.support`; 0 with fewer than 30 pixels)."""
+    el = _elements(skeleton, ux, uy, max_points)
+    if el is None:
+        return 0.0
+    return _supports(el, xy, 0.02 * math.hypot(*skeleton.shape))[0]
