@@ -48,8 +48,8 @@ MIN_PROMINENCE = 2.5
 # WIDE_PX working px as two edges, and the count falls apart. Such a photo (a close-up) is
 # analysed again at the resolution that makes its cracks WIDE_TARGET px wide, and that answer
 # is kept where it is a clean star: found, with no warning, and WIDE_SUPPORT of the crack
-# pieces pointing at the centre (found or given). Busy scenes measure wide too (most
-# crack-free scene crops, a third of the hard dev photos), and the support test keeps them
+# pieces pointing at the centre (found or given). Busy scenes measure wide too (57 of 72
+# crack-free scene crops, 25 of 60 hard dev photos), and the support test keeps them
 # out. On 24 stars of 12 radials drawn 6-8, 9-12 and 13-16 px wide on plain backgrounds, 5
 # were counted within max(1, 15 %) before and 23 after (22 with the centre given); of 72
 # crack-free scene crops, 4 were taken for stars before and after (10 taking every second
