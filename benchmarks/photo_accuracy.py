@@ -109,6 +109,8 @@ def main():
                    "interval": m.n_radial_interval, "warnings": m.warnings}
             if m.center_xy is not None:
                 rec["center_err"] = float(np.hypot(*np.subtract(m.center_xy, truth["center_xy"])))
+            if m.found and m.crushed_zone_radius_px:
+                rec["crushed_ratio"] = m.crushed_zone_radius_px / truth["crushed_zone_radius_px"]
             results[lv].append(rec)
             if lv in given:
                 mg = analyze(img, center=truth["center_xy"])
@@ -130,6 +132,8 @@ def main():
         found = [r for r, e in zip(recs, err) if r["found"]]
         plain = [e <= max(1, 0.15 * r["truth"]) for r, e in zip(recs, err)
                  if r["found"] and not r["warnings"]]
+        # The crushed zone's radius against the renderer's, over the photos with a star.
+        crushed = np.array([r["crushed_ratio"] for r in recs if "crushed_ratio" in r])
         summary[lv] = {
             "photos": len(recs),
             "found": float(np.mean([r["found"] for r in recs])),
@@ -143,6 +147,9 @@ def main():
             "center_err_px_median": float(np.median(ce)),
             "center_err_px_p90": float(np.percentile(ce, 90)),
             "rings_exact": float(np.mean([r["rings"] == r["rings_truth"] for r in recs])),
+            "crushed_zone_ratio_median": float(np.median(crushed)) if len(crushed) else None,
+            "crushed_zone_within_30pct": (float(np.mean(np.abs(crushed - 1) <= 0.3))
+                                          if len(crushed) else None),
             "no_warning": len(plain) / len(recs),
             "no_warning_within_max_1_15pct": float(np.mean(plain)) if plain else None,
             "interval_holds_truth": (float(np.mean([r["interval"][0] <= r["truth"] <= r["interval"][1]
@@ -153,6 +160,9 @@ def main():
               f"+-1 {s['within_1']:.2f} +-15% {s['within_15pct']:.2f} "
               f"max(1,15%) {s['within_max_1_15pct']:.2f} centre {s['center_err_px_median']:.1f}px "
               f"(p90 {s['center_err_px_p90']:.1f}, missing {s['center_missing']:.2f}) rings {s['rings_exact']:.2f}")
+        if len(crushed):
+            print(f"{'':8s} crushed zone radius / truth: median {s['crushed_zone_ratio_median']:.2f}, "
+                  f"within 30% on {s['crushed_zone_within_30pct']:.2f} of the stars found")
         if plain:
             print(f"{'':8s} with no warning: {s['no_warning']:.2f} of the photos, "
                   f"{s['no_warning_within_max_1_15pct']:.2f} of them within max(1,15%); "

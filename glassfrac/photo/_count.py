@@ -467,6 +467,12 @@ def _tracks(band: np.ndarray, min_extent: float, link_gap: float = 0.0, link_row
             keep[0] = False
         return int(keep.sum()), rows[keep]
 
+    # How many times each track crosses each circle, all at once: a crossing is a run of rows
+    # of one track (of its crests, when given) around the circle, so count where runs start.
+    on_k = on if crests is None else on & crests
+    start = on_k & ~(np.roll(on_k, 1, axis=0) & (np.roll(lab, 1, axis=0) == lab))
+    per_col = np.bincount(lab[start] * width + cols[start], minlength=n * width).reshape(n, width)
+
     from scipy.ndimage import median_filter
 
     # Each track's crossings on every circle of the band (at least 1: a track is a crack even
@@ -474,11 +480,9 @@ def _tracks(band: np.ndarray, min_extent: float, link_gap: float = 0.0, link_row
     # with blips shorter than PLATEAU_WIN circles (a flake touching it) removed; the count is
     # the total over the longest range of radii where it does not change, read in its middle.
     per = np.zeros((len(long), width))
-    reads = {}
     for i, c in enumerate(long):
         c0, c1 = int(cmin[c]), int(cmax[c])
-        reads[c] = [crossings(c, col) for col in range(c0, c1 + 1)]
-        ks = np.maximum([k for k, _ in reads[c]], 1)
+        ks = np.maximum(per_col[c, c0:c1 + 1], 1)
         row = np.r_[np.full(c0, ks[0]), ks, np.full(width - c1 - 1, ks[-1])]
         per[i] = median_filter(row.astype(float), size=PLATEAU_WIN, mode="nearest")
     total = per.sum(axis=0)
@@ -488,10 +492,11 @@ def _tracks(band: np.ndarray, min_extent: float, link_gap: float = 0.0, link_row
     angles = []
     for c in long:
         # The crossing marks: on that circle, or on the nearest one where the track shows.
-        c0 = int(cmin[c])
-        order = sorted(range(len(reads[c])), key=lambda t: abs(c0 + t - col))
-        mids = next((reads[c][t][1] for t in order if reads[c][t][0]), np.zeros(0))
-        angles.extend((2 * math.pi * np.asarray(mids) / n_theta).tolist())
+        c0, c1 = int(cmin[c]), int(cmax[c])
+        shown = np.nonzero(per_col[c, c0:c1 + 1])[0]
+        if len(shown):
+            t = int(shown[np.argmin(np.abs(c0 + shown - col))])
+            angles.extend((2 * math.pi * np.asarray(crossings(c, c0 + t)[1]) / n_theta).tolist())
     return int(total[col]), np.asarray(angles, float), col
 
 
