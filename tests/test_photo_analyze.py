@@ -71,6 +71,19 @@ def test_large_photo_keeps_thin_cracks(easy):
     assert np.hypot(*(np.subtract(m.center_xy, np.multiply(truth["center_xy"], 3)))) < 20
 
 
+def test_a_thumbnail_is_refused_with_its_size(easy):
+    import cv2
+
+    img, _ = easy
+    thumb = cv2.resize(img, (60, 45), interpolation=cv2.INTER_AREA)
+    m = analyze(thumb)
+    assert not m.found and m.n_radial is None
+    assert "60 x 45 px" in m.reason and "too small" in m.reason
+    # at the smallest size analysed the photo is measured (whatever it finds)
+    m = analyze(cv2.resize(img, (86, 64), interpolation=cv2.INTER_AREA))
+    assert "too small" not in (m.reason or "")
+
+
 @pytest.mark.parametrize("kind", ["uniform", "noise", "blurred scene"])
 def test_no_star_is_not_found(kind):
     rng = np.random.default_rng(1)

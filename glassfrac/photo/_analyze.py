@@ -58,6 +58,10 @@ WIDE_PX = 5.0
 WIDE_TARGET = 3.0
 WIDE_SUPPORT = 0.75
 MIN_WIDE_SIDE = 160
+# A photo whose short side is under MIN_PHOTO_SIDE px is a thumbnail: a rendered easy star of
+# 10 radials was counted right from 150 px, lost at 90 px and gave an empty crack map at 30-60
+# px, where "crack-free or blurred" would mislead. The analysis is meant for 300 px and up.
+MIN_PHOTO_SIDE = 64
 
 
 @dataclasses.dataclass
@@ -199,6 +203,12 @@ def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug
                     center_given=center is not None)
     work, scale = working_gray(gray, max_side=max_side or MAX_SIDE)
     m.working_scale = round(scale, 6)
+    if min(h0, w0) < MIN_PHOTO_SIDE:
+        m.reason = (
+            f"the photo is only {w0} x {h0} px: too small to see cracks in (its short side must "
+            f"be at least {MIN_PHOTO_SIDE} px; the analysis is made for photos of 300 px and more)"
+        )
+        return _done(m, t0)
     if float(gray.max() - gray.min()) < 2.0 / 255.0:
         m.reason = "the photo is uniform (no contrast at all): nothing to measure"
         return _done(m, t0)
