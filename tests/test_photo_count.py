@@ -133,3 +133,32 @@ def test_counting_circles_are_kept_inside_the_photo():
     assert any("brought in" in w for w in counts.warnings)
     # scaled up from the part of the circles inside the photo (8 or 9 of the 10 cross it)
     assert abs(counts.n_radial - 10) <= 1
+
+
+def test_crushed_zone_is_where_the_radials_begin_together():
+    """Three cracks leave a crushed zone 40 px wide; fifteen fainter ones show only further
+    out (60 to 200 px). The crushed zone is where the tracks begin together, not a percentile of
+    where they begin (which the later ones pull out); the counting annulus keeps that
+    percentile (START_PERCENTILE), as its constants were chosen with it."""
+    from glassfrac.photo._count import COUNT_GAP, START_PERCENTILE, count_cracks
+
+    img = np.full((800, 800), 0.6, np.float32)
+    c = (400.0, 400.0)
+    starts = [40.0] * 3 + list(np.linspace(60, 200, 15))
+    angles = np.linspace(0, 2 * np.pi, len(starts), endpoint=False)
+    for a, r0 in zip(np.random.default_rng(2).permutation(angles), starts):
+        p0 = (int(round(c[0] + r0 * np.cos(a))), int(round(c[1] + r0 * np.sin(a))))
+        p1 = (int(round(c[0] + 390 * np.cos(a))), int(round(c[1] + 390 * np.sin(a))))
+        cv2.line(img, p0, p1, 0.3, 1, cv2.LINE_AA)
+    rng = np.random.default_rng(1)
+    img = np.clip(img + rng.normal(0, 0.003, img.shape), 0, 1).astype(np.float32)
+    cm = crack_map(img)
+    counts = count_cracks(cm.skeleton, cm.mask, cm.ux, cm.uy, cm.texture, c)
+    assert abs(counts.crushed_radius - 40.0) <= 6.0
+    start = float(np.percentile(starts, START_PERCENTILE))
+    assert start > 55.0
+    assert abs(counts.count_radii[0] - (COUNT_GAP * start + 8.0)) <= 10.0
+    # the same arrays with the crushed zone given: it is used for both
+    given = count_cracks(cm.skeleton, cm.mask, cm.ux, cm.uy, cm.texture, c, crushed_radius=40.0)
+    assert given.crushed_radius == 40.0
+    assert abs(given.count_radii[0] - (COUNT_GAP * 40.0 + 8.0)) <= 1.0

@@ -5,8 +5,9 @@ columns radius) and opened with a short segment along the radius, which keeps wh
 outwards (radial and branch cracks) and drops rings, scene edges across the rays and specks
 without relying on crack directions (unreliable where wide cracks crowd near the impact).
 Inside the crushed zone the radials cannot be told apart, so its edge is where the long
-radial tracks begin. The radial count is the number of tracks through an annulus a little
-outside it, 2.5 crushed-zone radii out (nearer, where that would take it out of the photo).
+radial tracks begin together. The radial count is the number of tracks through an annulus a
+little outside it, 2.5 times as far out as a low percentile of where the tracks begin
+(nearer, where that would take it out of the photo).
 There the continuous ridge strength at the fine
 scales (not the skeleton) is read along each circle with bilinear samples, after a grey
 opening by short segments along the radius or slanted from it (a thin crack at an angle to the
@@ -43,6 +44,16 @@ RING_COS = 0.5  # below which it is "ring-like" (within 30 deg of the tangent)
 # easy photos against 0.62 at 1.1 (and 0.62 against 0.46 on medium ones), with no clear change
 # on hard and extreme ones.
 COUNT_GAP = 2.5
+# The percentile of the radial tracks' inner ends that COUNT_GAP multiplies (and inside 1.3
+# times which rings are not looked for). As the crushed zone's radius it came out too wide
+# where faint cracks show only further out; the reported radius is their first cluster (see
+# _first_cluster). Dev photos, true centre, share within 30 % of the renderer's radius (50
+# per level, seeds 962000-962049): easy 0.90 -> 0.88, medium 0.86 -> 0.90, hard 0.37 -> 0.56,
+# extreme 0.10 -> 0.28 (the 10th percentile instead: 0.74 on medium, 0.59 on hard). With the
+# annulus and the rings placed from the first cluster too, the counts got worse (150 easy and
+# medium, 100 hard and extreme dev photos, found centre: exact 0.967 -> 0.960 and 0.727 ->
+# 0.680; within max(1, 15 %) hard 0.32 -> 0.30, extreme 0.12 -> 0.10), so they keep this.
+START_PERCENTILE = 20
 # A crest counts on one circle from this fraction of the low hysteresis threshold (itself
 # set from the photo's noise): a track must then persist over half the annulus, which is
 # the evidence a single pixel threshold cannot give for faint cracks.
@@ -170,8 +181,10 @@ def count_cracks(
     # --- crushed zone: where the radials start -------------------------------------------
     # Inside the crushed zone the glass is a felt of fine cracks (or an opaque white disc):
     # the radials cannot be told apart there and emerge at its edge. So the edge is where the
-    # long radial tracks of a wide band around the centre begin (a low percentile of their
-    # inner ends: a few start later, after a gap or as branches).
+    # long radial tracks of a wide band around the centre begin together (see
+    # _first_cluster: others start later, after a gap, as branches, or where a faint crack
+    # first shows). The counting annulus and the rings keep the older measure their constants
+    # were chosen with, a low percentile of the inner ends (``start``).
     r_a = max(4.0, 0.02 * short)
     r_b = max(r_a + 10.0, 0.35 * short)
     closer = cv2.getStructuringElement(cv2.MORPH_RECT, (7, 1))
@@ -180,18 +193,20 @@ def count_cracks(
         pol, _ = _radial_polar(crack_u8, center, r_b)
         band = cv2.morphologyEx(pol[:, int(r_a):].astype(np.uint8), cv2.MORPH_CLOSE, closer)
         _, _, st, _ = cv2.connectedComponentsWithStats(band, connectivity=8)
-        left = st[1:, cv2.CC_STAT_LEFT] + r_a
-        long = st[1:, cv2.CC_STAT_WIDTH] >= 0.05 * short
-        crushed_radius = float(np.percentile(left[long], 20)) if long.any() else 0.0
-        if crushed_radius >= 0.2 * short:
+        left = (st[1:, cv2.CC_STAT_LEFT] + r_a)[st[1:, cv2.CC_STAT_WIDTH] >= 0.05 * short]
+        start = float(np.percentile(left, START_PERCENTILE)) if len(left) else 0.0
+        crushed_radius = _first_cluster(left.astype(float)) if len(left) else 0.0
+        if start >= 0.2 * short:
             warnings.append(
                 "the radial cracks start far from the centre: no clear crushed zone edge "
                 "(dense dicing, a busy scene or a wrong centre); the radial count is unreliable"
             )
+    else:
+        start = float(crushed_radius)
 
     # --- radial count: crack tracks through an annulus just outside the crushed zone -----
     # Far enough out that crowded radials are apart, close enough that few have branched.
-    r_in = max(COUNT_GAP * crushed_radius + 0.01 * short, r_a + 0.005 * short)
+    r_in = max(COUNT_GAP * start + 0.01 * short, r_a + 0.005 * short)
     r_out = 1.5 * r_in + 0.02 * short
     if FIT_INSIDE:
         # Circles that leave the photo cannot be counted on. Where the crushed zone's edge
@@ -262,7 +277,7 @@ def count_cracks(
         profile.append((float(r), int(round(n / ok.mean()))))
 
     # --- rings ------------------------------------------------------------------------
-    ring_radii = _rings(ring_d, cx, cy, crushed_radius, r_far)
+    ring_radii = _rings(ring_d, cx, cy, start, r_far)
     return Counts(
         crushed_radius, count_radii, counts_arr, n_radial, interval, profile, ring_radii,
         valid, radial, ring, points, warnings, count_radius,
@@ -528,3 +543,19 @@ def _rings(ring_d, cx, cy, r_crushed, r_far, *, tol=0.07, min_cover=0.3) -> list
             continue
         out.append(float(p))
     return out
+
+
+def _first_cluster(starts: np.ndarray) -> float:
+    """The smallest radius [px] where many of the tracks that begin at ``starts`` [px] begin
+    together: the first local maximum of their density (Gaussian kernel a tenth of their
+    spread) that is at least half its highest. With fewer than three, the START_PERCENTILE."""
+    if len(starts) < 3 or np.ptp(starts) <= 0:
+        return float(np.percentile(starts, START_PERCENTILE))
+    from scipy.stats import gaussian_kde
+
+    kde = gaussian_kde(starts, bw_method=0.1)
+    pad = 3.0 * math.sqrt(float(kde.covariance[0, 0]))  # a cluster at either end is a peak
+    grid = np.linspace(starts.min() - pad, starts.max() + pad, 400)
+    d = kde(grid)
+    top = np.nonzero((d[1:-1] >= d[:-2]) & (d[1:-1] >= d[2:]) & (d[1:-1] >= 0.5 * d.max()))[0]
+    return float(grid[top[0] + 1] if len(top) else grid[np.argmax(d)])
