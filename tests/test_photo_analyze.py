@@ -182,7 +182,7 @@ def test_crests_keep_crowded_cracks_apart():
     cv2.circle(lines, (60, 150), 1, 1.0, -1)  # a speck between the radials
     ridge = cv2.GaussianBlur(lines, (0, 0), 1.2) * 0.5
     band, crests = _peak_band(ridge, c, 60.0, 400, 36, 60, 0.02)
-    n, found, _ = _tracks(band, 0.5, crests=crests)
+    n, found, _, _ = _tracks(band, 0.5, crests=crests)
     assert n == len(angles)
     # The two crowded ones are found where they are, not merged into one between them.
     got = np.sort(np.mod(found, 2 * np.pi))
@@ -206,7 +206,7 @@ def test_count_is_read_where_it_does_not_change():
     band[250:252, :] = 1
     band[252, 18] = 1  # a flake beside it, on columns 19 and 20 only
     band[253:255, 19:21] = 1
-    n, angles, col = _tracks(band, 0.5)
+    n, angles, col, _ = _tracks(band, 0.5)
     assert n == 4 and 10 <= col <= 33
     assert len(angles) == 4
 

@@ -1,5 +1,6 @@
 """Pieces of the radial count: the slanted radial opening, tracks joined across a gap, the
-single-polarity crack map and the fine-scale ridge."""
+single-polarity crack map, the fine-scale ridge, the crushed zone's edge and the count's
+interval."""
 
 from __future__ import annotations
 
@@ -162,3 +163,34 @@ def test_crushed_zone_is_where_the_radials_begin_together():
     given = count_cracks(cm.skeleton, cm.mask, cm.ux, cm.uy, cm.texture, c, crushed_radius=40.0)
     assert given.crushed_radius == 40.0
     assert abs(given.count_radii[0] - (COUNT_GAP * 40.0 + 8.0)) <= 1.0
+
+
+def test_interval_holds_the_count_on_either_side_of_a_fork():
+    """Ten radials, one of which forks in the middle of the counting annulus: the count is 10
+    on its inner circles and 11 on its outer ones, and the interval holds both."""
+    from glassfrac.photo._count import COUNT_GAP, count_cracks
+
+    img = np.full((800, 800), 0.6, np.float32)
+    c = np.array([400.0, 400.0])
+    r_in = COUNT_GAP * 40.0 + 8.0
+    r_fork = 1.25 * r_in + 8.0  # the middle of the annulus (r_in to 1.5 r_in + 16)
+    angles = np.linspace(0, 2 * np.pi, 10, endpoint=False) + 0.1
+
+    def ray(a, r):
+        return tuple(np.round(c + r * np.array([np.cos(a), np.sin(a)])).astype(int))
+
+    for a in angles[1:]:
+        cv2.line(img, ray(a, 5), ray(a, 390), 0.3, 1, cv2.LINE_AA)
+    fork = ray(angles[0], r_fork)
+    cv2.line(img, ray(angles[0], 5), fork, 0.3, 1, cv2.LINE_AA)
+    for s in (-1, 1):
+        a = angles[0] + s * 0.14
+        tip = np.array(fork) + 300 * np.array([np.cos(a), np.sin(a)])
+        cv2.line(img, fork, tuple(np.round(tip).astype(int)), 0.3, 1, cv2.LINE_AA)
+    rng = np.random.default_rng(1)
+    img = np.clip(img + rng.normal(0, 0.003, img.shape), 0, 1).astype(np.float32)
+    cm = crack_map(img)
+    counts = count_cracks(cm.skeleton, cm.mask, cm.ux, cm.uy, cm.texture, tuple(c),
+                          crushed_radius=40.0, ridge=cm.ridge_fine, ridge_floor=cm.threshold[1])
+    assert counts.n_radial in (10, 11)
+    assert counts.interval == (10, 11)

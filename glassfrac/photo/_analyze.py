@@ -69,6 +69,8 @@ class Measurement:
     """What :func:`analyze` measured; lengths in photo pixels (x right, y down).
 
     ``crossings`` is the crossing profile n(r) as ``[radius_px, count]`` pairs;
+    ``n_radial_interval`` the range of radial counts the photo supports (from stricter and
+    looser track lengths, and the counts that hold for a while across the counting annulus);
     ``crack_width_px`` the median width of the cracks (full width at half depth of their
     profile across); ``count_radius_px`` the radius of the circle the radial count was read
     on (in an annulus just outside the crushed zone, where the count holds over the widest

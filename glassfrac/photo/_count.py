@@ -21,7 +21,8 @@ hides the radial's crest, are joined), a track must cross half the annulus (spec
 do not), and each track's crests are counted on every circle. The count is the total on the
 longest stretch of circles where it does not change, and it is reported with that circle's
 radius: forks and cracks that touch change it from circle to circle, and where it holds it
-is least in doubt. The interval comes from stricter and looser track lengths. The crossing profile n(r)
+is least in doubt. The interval comes from stricter and looser track lengths and from the
+other counts that hold for a while in the middle of the annulus. The crossing profile n(r)
 counts crossings on circles further out (scaled up from the part of each circle inside the
 photo); rings are radii where ring-direction pixels cover a
 good part of a turn, read with a tolerance that grows with the radius (oblique views).
@@ -87,6 +88,14 @@ LOBE_RATIO = 2.5
 # photos (seeds 962000-962149, given centre) 0.873 were exact; read on the longest stretch,
 # 0.920, and counting the crests rather than the band's runs, medium went from 0.653 to 0.693.
 PLATEAU_WIN = 5
+# The count's interval also holds every count that lasts over HELD_SHARE of the annulus's
+# width on its middle half (see _held_counts), not only those of stricter and looser track
+# lengths. On 100 dev photos per level (found centre) the interval then held the truth on
+# 1.00 of the easy ones (0.98 before) and 0.96 of the medium ones (0.90), with the same
+# share of "count varies" warnings (0.00 and 0.03, from 0.02); hard ones unchanged (0.77).
+# The counts on every circle of its middle half instead (blips a ring crossing leaves
+# included): 1.00 and 0.96 too, but some easy stars of 6 got intervals up to 14.
+HELD_SHARE = 0.1
 # The counting annulus is brought in until its outer circle lies at least FIT_INSIDE inside the
 # photo. Faint cracks start late in the crack map, so the crushed zone came out 2-3 times too
 # wide on many extreme photos and the annulus left the photo ("counting circles outside": 13
@@ -236,18 +245,23 @@ def count_cracks(
     gap = max(3, int(round(0.15 * (hi_c - lo_c)))) | 1
     band = cv2.morphologyEx(band, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_RECT, (gap, 1)))
     link_rows = LINK_PX * n_theta / (2 * math.pi * max(0.5 * (r_in + r_out), 1.0))
-    tracks, angles, col = _tracks(band, 0.5, LINK_GAP, link_rows, crests=crests)
+    tracks, angles, col, totals = _tracks(band, 0.5, LINK_GAP, link_rows, crests=crests)
     if ridge is not None and ridge_floor is not None:
         # The crests refine a count that the crack map itself must support: without two
         # skeleton tracks through the annulus there is no star (a soft scene edge raises
         # faint crests too).
         skel = cv2.morphologyEx(pol[:, lo_c:hi_c + 1].astype(np.uint8), cv2.MORPH_CLOSE,
                                 cv2.getStructuringElement(cv2.MORPH_RECT, (gap, 1)))
-        n_skel, _, _ = _tracks(skel, 0.5)
+        n_skel = _tracks(skel, 0.5)[0]
         if n_skel < 2:
-            tracks, angles = n_skel, angles[:n_skel]
-    n_lo, _, _ = _tracks(band, 0.75, LINK_GAP, link_rows, crests=crests)
-    n_hi, _, _ = _tracks(band, 0.3, LINK_GAP, link_rows, crests=crests)
+            tracks, angles, totals = n_skel, angles[:n_skel], np.full(1, n_skel)
+    n_lo = _tracks(band, 0.75, LINK_GAP, link_rows, crests=crests)[0]
+    n_hi = _tracks(band, 0.3, LINK_GAP, link_rows, crests=crests)[0]
+    # The interval also holds the counts that hold for a while on the middle half of the
+    # annulus: a fork opening there, or two cracks that touch for a while, make either count
+    # as likely.
+    held = _held_counts(totals) + [tracks]
+    n_lo, n_hi = min(n_lo, min(held)), max(n_hi, max(held))
     scale_up = 1.0 / max(valid, 1e-6)
     if valid < 0.97:
         warnings.append(
@@ -394,19 +408,20 @@ def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor, *, lobes: bool 
 
 
 def _tracks(band: np.ndarray, min_extent: float, link_gap: float = 0.0, link_rows: float = 0.0,
-            crests: np.ndarray | None = None) -> tuple[int, np.ndarray, int]:
+            crests: np.ndarray | None = None) -> tuple[int, np.ndarray, int, np.ndarray]:
     """Cracks through a polar band (rows: angle, columns: radius): the connected pieces that
     run across at least ``min_extent`` of its width. Each piece's crossings are counted on
     every circle (the rows of ``crests`` inside it when given, else its runs), and the count
     is the total on the longest stretch of circles where it does not change: a fork opening
     inside the band or two cracks touching for a while do not decide it. Returns the count,
-    the angles [rad] of the counted crossings, and the column the count was read on."""
+    the angles [rad] of the counted crossings, the column the count was read on, and the
+    total on every column."""
     import cv2
 
     n_theta, width = band.shape
     n, labels = cv2.connectedComponents(band, connectivity=8)
     if n <= 1:
-        return 0, np.zeros(0), 0
+        return 0, np.zeros(0), 0, np.zeros(width)
     # The band wraps around in angle: pieces cut by the 0/2pi seam are one.
     parent = np.arange(n)
 
@@ -464,7 +479,7 @@ def _tracks(band: np.ndarray, min_extent: float, link_gap: float = 0.0, link_row
     long = np.nonzero((cmax - cmin + 1) >= min_extent * width)[0]
     long = long[long > 0]
     if not len(long):
-        return 0, np.zeros(0), 0
+        return 0, np.zeros(0), 0, np.zeros(width)
 
     def crossings(c, col):
         """How many times track ``c`` crosses circle ``col``, and the rows where."""
@@ -512,7 +527,17 @@ def _tracks(band: np.ndarray, min_extent: float, link_gap: float = 0.0, link_row
         if len(shown):
             t = int(shown[np.argmin(np.abs(c0 + shown - col))])
             angles.extend((2 * math.pi * np.asarray(crossings(c, c0 + t)[1]) / n_theta).tolist())
-    return int(total[col]), np.asarray(angles, float), col
+    return int(total[col]), np.asarray(angles, float), col, total
+
+
+def _held_counts(totals: np.ndarray) -> list[int]:
+    """The counts that ``totals`` (the count on each circle of the annulus) keeps over at
+    least HELD_SHARE of the annulus (and PLATEAU_WIN circles) somewhere in its middle half."""
+    width = len(totals)
+    change = np.r_[0, np.nonzero(np.diff(totals))[0] + 1, width]
+    return [int(totals[a]) for a, b in zip(change[:-1], change[1:])
+            if b - a >= max(PLATEAU_WIN, HELD_SHARE * width) and b > width // 4
+            and a < 3 * width // 4]
 
 
 def _rings(ring_d, cx, cy, r_crushed, r_far, *, tol=0.07, min_cover=0.3) -> list[float]:
