@@ -79,6 +79,9 @@ def test_a_thumbnail_is_refused_with_its_size(easy):
     m = analyze(thumb)
     assert not m.found and m.n_radial is None
     assert "60 x 45 px" in m.reason and "too small" in m.reason
+    # a single row of pixels is a photo too small, not an error
+    m = analyze(img[:1])
+    assert not m.found and "640 x 1 px" in m.reason
     # at the smallest size analysed the photo is measured (whatever it finds)
     m = analyze(cv2.resize(img, (86, 64), interpolation=cv2.INTER_AREA))
     assert "too small" not in (m.reason or "")

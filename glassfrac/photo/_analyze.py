@@ -203,14 +203,14 @@ def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug
             )
     m = Measurement(file=file, found=False, image_size=(h0, w0), pixel_scale=pixel_scale,
                     center_given=center is not None)
-    work, scale = working_gray(gray, max_side=max_side or MAX_SIDE)
-    m.working_scale = round(scale, 6)
     if min(h0, w0) < MIN_PHOTO_SIDE:
         m.reason = (
             f"the photo is only {w0} x {h0} px: too small to see cracks in (its short side must "
             f"be at least {MIN_PHOTO_SIDE} px; the analysis is made for photos of 300 px and more)"
         )
         return _done(m, t0)
+    work, scale = working_gray(gray, max_side=max_side or MAX_SIDE)
+    m.working_scale = round(scale, 6)
     if float(gray.max() - gray.min()) < 2.0 / 255.0:
         m.reason = "the photo is uniform (no contrast at all): nothing to measure"
         return _done(m, t0)

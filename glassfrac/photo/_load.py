@@ -121,8 +121,8 @@ def to_gray(image: np.ndarray) -> np.ndarray:
             f"expected an image of shape (rows, cols), (rows, cols, 3) or (rows, cols, 4), "
             f"got shape {a.shape}"
         )
-    if a.shape[0] < 2 or a.shape[1] < 2:
-        raise GlassfracError(f"expected an image of at least 2 x 2 pixels, got shape {a.shape}")
+    if a.shape[0] < 1 or a.shape[1] < 1:
+        raise GlassfracError(f"expected an image of at least 1 x 1 pixel, got shape {a.shape}")
     if a.dtype == np.bool_:
         a = a.astype(np.float32)
     elif np.issubdtype(a.dtype, np.integer):
