@@ -64,6 +64,16 @@ SEED0 = 7_450_000
 VISIBILITY_BINS = [0.0, 2.0, 3.0, 4.5, 7.0, float("inf")]
 
 
+def star_pattern(seed: int, cap: Capacity):
+    """The generated pattern photographed for ``seed``: 3-24 radials, 0-3 rings."""
+    rng = np.random.default_rng(seed)
+    pp = PatternParams(
+        n_radial=int(rng.integers(3, 25)), n_rings=int(rng.integers(0, 4)),
+        ring_radius=float(rng.uniform(0.05, 0.12)), curviness=float(rng.uniform(0.02, 0.08)),
+    )
+    return generate(pp, key=jr.PRNGKey(seed), capacity=cap)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--per-level", type=int, default=80)
@@ -86,12 +96,7 @@ def main():
     t0 = time.time()
     for i in range(args.per_level):
         seed = args.seed0 + i
-        rng = np.random.default_rng(seed)
-        pp = PatternParams(
-            n_radial=int(rng.integers(3, 25)), n_rings=int(rng.integers(0, 4)),
-            ring_radius=float(rng.uniform(0.05, 0.12)), curviness=float(rng.uniform(0.02, 0.08)),
-        )
-        pat = generate(pp, key=jr.PRNGKey(seed), capacity=cap)
+        pat = star_pattern(seed, cap)
         for lv in LEVELS:
             img, truth = render_photo(pat, seed=seed, level=lv, size=(rows_, cols_))
             m = analyze(img)
