@@ -2,7 +2,8 @@
 
 Patterns come from the JAX generator (glassfrac.pattern.generate) with radial counts 3-24 and
 0-3 rings; each is rendered by glassfrac.photo.synth at every difficulty level. The seeds
-(SEED0 and up) were never used while the analysis was developed (see the note at SEED0). Reports per level: exact radial count, within +-1, within +-15 %,
+(SEED0 and up) were never used while the analysis was developed, but have since helped accept
+or reject changes; seeds 7670000 on are kept for reporting (see the note at SEED0). Reports per level: exact radial count, within +-1, within +-15 %,
 within max(1, 15 %), centre error [px], exact ring count, and on crack-free photos how many
 are reported as stars, and the share within max(1, 15 %) by the visibility of the cracks
 (render_photo's ``visibility``: the median over the counted crossings of the crack's signal
@@ -38,6 +39,9 @@ from glassfrac.photo import analyze
 from glassfrac.photo.synth import _SCENES, LEVELS, _scene, render_photo, truth_crossings
 
 SEED0 = 7_450_000
+# Seeds 7670000 on (set C) were first run in session 9, once, to report figures that no choice
+# had seen: sets A (SEED0) and B (7560000) had by then helped accept or reject changes (the
+# session 8 and 9 notes say which). Keep C for reporting; choose on the dev seeds.
 # The truth radial count is render_photo's ``n_radial``: the crossings of the radial and
 # branch cracks with the circle of radius 1.3 x crushed zone + 2 % of the short side, in the
 # photo's pixels (after the perspective), i.e. the number of cracks leaving the crushed zone,
