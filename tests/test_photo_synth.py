@@ -65,6 +65,33 @@ def test_visibility_measures_the_cracks_against_their_surroundings():
     assert max(gone["crossing_visibility"]) == 0.0
 
 
+def test_layers_hold_the_counted_cracks_signal():
+    pat = handmade_star(4, n_radial=8, n_rings=1, branch_prob=0.0)
+    kw = dict(seed=3, level="medium", size=(240, 320))
+    img, t = render_photo(pat, **kw)
+    img2, t2, lay = render_photo(pat, **kw, return_layers=True)
+    # Asking for the layers changes nothing else.
+    np.testing.assert_array_equal(img, img2)
+    assert t == t2
+    assert lay["clean"].shape == lay["scene"].shape == (240, 320, 3)
+    # Their difference is the counted cracks: along a radial, not away from every crack.
+    diff = np.abs(lay["clean"] - lay["scene"]).max(axis=2)
+    c = np.asarray(t["center_xy"])
+    crack = np.asarray(t["cracks_px"][0])
+    p = crack[len(crack) // 2]
+    x, y = int(round(p[0])), int(round(p[1]))
+    assert diff[y - 2:y + 3, x - 2:x + 3].max() > 0.05
+    far = np.ones(diff.shape, bool)
+    import cv2
+
+    ink = np.zeros(diff.shape, np.uint8)
+    for pts in t["cracks_px"]:
+        cv2.polylines(ink, [np.round(np.asarray(pts)).astype(np.int32)], False, 1, 9)
+    far &= ink == 0
+    far &= np.hypot(*(np.mgrid[0:240, 0:320][::-1] - c[:, None, None])) > 30
+    assert diff[far].max() < 1e-3
+
+
 def test_bad_arguments():
     pat = handmade_star(0, n_radial=5, n_rings=0)
     with pytest.raises(GlassfracError, match="level"):

@@ -166,7 +166,8 @@ def render_photo(
     size: tuple[int, int] = (768, 1024),
     impact: int = 0,
     overrides: dict[str, Any] | None = None,
-) -> tuple[np.ndarray, dict[str, Any]]:
+    return_layers: bool = False,
+) -> tuple[np.ndarray, dict[str, Any]] | tuple[np.ndarray, dict[str, Any], dict[str, np.ndarray]]:
     """A photograph of ``pattern`` and its ground truth.
 
     ``seed`` fixes every random choice; ``level`` is one of :data:`LEVELS`; ``size`` is
@@ -178,7 +179,10 @@ def render_photo(
     ``n_rings``, ``ring_radii_px``, ``crushed_zone_radius_px``, ``crossing_visibility`` (of
     each crossing of that circle, see VIS_WINDOW) and ``visibility`` (their median),
     ``cracks_px`` (the radial and branch cracks as polylines [photo px], for
-    :func:`truth_crossings`), ``px_per_m``, ``level``.
+    :func:`truth_crossings`), ``px_per_m``, ``level``. With ``return_layers``, also a third item: a
+    dict of float32 (rows, cols, 3) RGB images in [0, 1] before sensor noise and JPEG,
+    ``clean`` (the photo) and ``scene`` (the same photo without the counted radial and branch
+    cracks), whose difference is those cracks' own signal (for ideal-observer studies).
     """
     import cv2
 
@@ -395,6 +399,8 @@ def render_photo(
         "seed": int(seed),
         "size": [h, w],
     }
+    if return_layers:
+        return out, truth, {"clean": clean, "scene": scene}
     return out, truth
 
 
