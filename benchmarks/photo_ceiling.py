@@ -147,24 +147,12 @@ def _off_cracks(signal, pieces, moved) -> bool:
     return there < 0.01 * own
 
 
-def _merged(angles, half, radius):
-    """Crossings counted as the truth counts them: those whose strokes touch are one."""
-    if len(angles) < 2:
-        return len(angles)
-    order = np.argsort(angles)
-    a = np.asarray(angles)[order]
-    hw = np.asarray(half)[order]
-    gap = np.diff(np.r_[a, a[0] + 2 * np.pi]) * radius
-    touch = gap < hw + np.roll(hw, -1) + 1.0
-    return 1 if touch.all() else int((~touch).sum())
-
-
 def _crossing_snrs(img, truth, lay, r1):
     """(exact, polarity-blind) SNR of each crossing of the truth's counting circle, along the
     crack out to radius ``r1`` [px] (where the crack ends or forks, if sooner)."""
     import cv2
 
-    from glassfrac.photo.synth import _circle_hits
+    from glassfrac.photo.synth import _circle_hits, _merge_count
 
     h, w = img.shape[:2]
     short = min(h, w)
@@ -209,7 +197,7 @@ def _crossing_snrs(img, truth, lay, r1):
     for kind, col in (("exact", 0), ("blind", 1)):
         for bar in BARS:
             keep = snr[:, col] >= bar
-            ceiling[f"{kind}_{bar:g}"] = _merged([a for a, k in zip(angles, keep) if k],
+            ceiling[f"{kind}_{bar:g}"] = _merge_count([a for a, k in zip(angles, keep) if k],
                                                  [v for v, k in zip(half, keep) if k], r0)
     decoy = decoy.reshape(-1, 2)
     return snr, ceiling, decoy[np.isfinite(decoy[:, 0])]

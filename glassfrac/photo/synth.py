@@ -462,7 +462,16 @@ def _crossings(cracks_px, widths_px, center, radius: float, merge: bool = True) 
     for i, x, y in _circle_hits(cracks_px, center, radius):
         angles.append(math.atan2(y - center[1], x - center[0]))
         half.append(0.5 * widths_px[i])
-    if len(angles) < 2 or not merge:
+    if not merge:
+        return len(angles)
+    return _merge_count(angles, half, radius)
+
+
+def _merge_count(angles, half_widths, radius: float) -> int:
+    """Crossings of a circle of ``radius`` [px] at ``angles`` [rad] by strokes of
+    ``half_widths`` [px], those that touch (see :func:`_crossings`) counted once."""
+    angles, half = list(angles), list(half_widths)
+    if len(angles) < 2:
         return len(angles)
     order = np.argsort(angles)
     a = np.asarray(angles)[order]
