@@ -28,7 +28,7 @@ of decoys reach (and a search along whole cracks tries more paths). Seeds
 963000 and up (dev seeds, as photo_ablation.py: not photo_accuracy.py's held-out ones).
 Writes benchmarks/results/photo_ceiling.json.
 
-    .venv/bin/python benchmarks/photo_ceiling.py [--per-level 40] [--workers 2]
+    .venv/bin/python benchmarks/photo_ceiling.py [--per-level 80] [--workers 2]  # 14 min
 """
 
 
@@ -237,7 +237,7 @@ def main():
     from glassfrac.photo.synth import LEVELS
 
     ap = argparse.ArgumentParser()
-    ap.add_argument("--per-level", type=int, default=40)
+    ap.add_argument("--per-level", type=int, default=80)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--size", default="768x1024")
     ap.add_argument("--levels", default=",".join(LEVELS))
