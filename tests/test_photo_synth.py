@@ -66,6 +66,8 @@ def test_visibility_measures_the_cracks_against_their_surroundings():
 
 
 def test_layers_hold_the_counted_cracks_signal():
+    import cv2
+
     pat = handmade_star(4, n_radial=8, n_rings=1, branch_prob=0.0)
     kw = dict(seed=3, level="medium", size=(240, 320))
     img, t = render_photo(pat, **kw)
@@ -74,21 +76,17 @@ def test_layers_hold_the_counted_cracks_signal():
     np.testing.assert_array_equal(img, img2)
     assert t == t2
     assert lay["clean"].shape == lay["scene"].shape == (240, 320, 3)
-    # Their difference is the counted cracks: along a radial, not away from every crack.
+    # Their difference is the counted cracks: there along a radial, nil away from every crack
+    # (and from the crushed zone, whose fine cracks are in both).
     diff = np.abs(lay["clean"] - lay["scene"]).max(axis=2)
-    c = np.asarray(t["center_xy"])
     crack = np.asarray(t["cracks_px"][0])
-    p = crack[len(crack) // 2]
-    x, y = int(round(p[0])), int(round(p[1]))
+    x, y = np.round(crack[len(crack) // 2]).astype(int)
     assert diff[y - 2:y + 3, x - 2:x + 3].max() > 0.05
-    far = np.ones(diff.shape, bool)
-    import cv2
-
     ink = np.zeros(diff.shape, np.uint8)
     for pts in t["cracks_px"]:
         cv2.polylines(ink, [np.round(np.asarray(pts)).astype(np.int32)], False, 1, 9)
-    far &= ink == 0
-    far &= np.hypot(*(np.mgrid[0:240, 0:320][::-1] - c[:, None, None])) > 30
+    yy, xx = np.mgrid[0:240, 0:320]
+    far = (ink == 0) & (np.hypot(xx - t["center_xy"][0], yy - t["center_xy"][1]) > 30)
     assert diff[far].max() < 1e-3
 
 
