@@ -9,7 +9,8 @@ are reported as stars, and the share within max(1, 15 %) by the visibility of th
 (render_photo's ``visibility``: the median over the counted crossings of the crack's signal
 over the noise and the clutter around it), over all levels together; and what the answer
 itself tells: the share of photos counted with no warning and how many of those counts are
-within max(1, 15 %), and how often the count's interval holds the truth. Writes
+within max(1, 15 %), and how often the count's interval holds the truth; and where the count
+is lost (see where_lost: the centre, the checks that a star is there, or the count). Writes
 benchmarks/results/photo_accuracy.json. With ``--true-centre easy,medium`` the photos of those
 levels are also analysed with the true centre given: a diagnostic that separates the errors of
 the count from those of the centre (reported as ``given_centre`` per level).
@@ -76,6 +77,25 @@ def star_pattern(seed: int, cap: Capacity):
         ring_radius=float(rng.uniform(0.05, 0.12)), curviness=float(rng.uniform(0.02, 0.08)),
     )
     return generate(pp, key=jr.PRNGKey(seed), capacity=cap)
+
+
+def where_lost(recs) -> dict[str, float]:
+    """The share of photos at each step of the analysis where the count is won or lost: the
+    centre more than 10 px off (whatever came of it), the centre right but no star reported
+    (the checks on the centre turned it down), the centre right and the count off by more than
+    max(1, 15 %), and the centre right and the count within it."""
+    out = {"centre_off": 0, "centre_right_no_star": 0, "centre_right_count_off": 0,
+           "centre_right_count_within": 0}
+    for r in recs:
+        if r.get("center_err", math.inf) >= 10:
+            out["centre_off"] += 1
+        elif not r["found"]:
+            out["centre_right_no_star"] += 1
+        elif abs(r["n"] - r["truth"]) <= max(1, 0.15 * r["truth"]):
+            out["centre_right_count_within"] += 1
+        else:
+            out["centre_right_count_off"] += 1
+    return {k: v / max(len(recs), 1) for k, v in out.items()}
 
 
 def main():
@@ -163,6 +183,7 @@ def main():
             "no_warning_within_max_1_15pct": float(np.mean(plain)) if plain else None,
             "interval_holds_truth": (float(np.mean([r["interval"][0] <= r["truth"] <= r["interval"][1]
                                                     for r in found])) if found else None),
+            "where_lost": where_lost(recs),
         }
         s = summary[lv]
         print(f"{lv:8s} n={s['photos']} found {s['found']:.2f} exact {s['exact']:.2f} "
@@ -172,6 +193,8 @@ def main():
         if len(crushed):
             print(f"{'':8s} crushed zone radius / truth: median {s['crushed_zone_ratio_median']:.2f}, "
                   f"within 30% on {s['crushed_zone_within_30pct']:.2f} of the stars found")
+        print(f"{'':8s} where it is lost: " + ", ".join(f"{k.replace('_', ' ')} {v:.2f}"
+                                                        for k, v in s["where_lost"].items()))
         if plain:
             print(f"{'':8s} with no warning: {s['no_warning']:.2f} of the photos, "
                   f"{s['no_warning_within_max_1_15pct']:.2f} of them within max(1,15%); "

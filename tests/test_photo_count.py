@@ -194,3 +194,34 @@ def test_interval_holds_the_count_on_either_side_of_a_fork():
                           crushed_radius=40.0, ridge=cm.ridge_fine, ridge_floor=cm.threshold[1])
     assert counts.n_radial in (10, 11)
     assert counts.interval == (10, 11)
+
+
+def test_interval_holds_the_counts_at_a_lower_and_a_higher_crest_floor(monkeypatch):
+    """Eight clear radials and four faint ones whose crests stand just above the crest floor:
+    the count holds all twelve, but at a floor FLOOR_SPAN times higher the faint ones drop, so
+    the count hangs on the floor and the interval says so. Without the span it would not."""
+    import glassfrac.photo._count as count_mod
+
+    size, c = 500, (250.0, 250.0)
+    angles = np.linspace(0, 2 * np.pi, 12, endpoint=False) + 0.05
+    strong = np.zeros((size, size), np.float32)
+    faint = np.zeros_like(strong)
+    skel = np.zeros((size, size), np.uint8)
+    for i, a in enumerate(angles):
+        p0 = (int(round(c[0] + 20 * np.cos(a))), int(round(c[1] + 20 * np.sin(a))))
+        p1 = (int(round(c[0] + 240 * np.cos(a))), int(round(c[1] + 240 * np.sin(a))))
+        cv2.line(faint if i % 3 == 0 else strong, p0, p1, 1.0, 1, cv2.LINE_AA)
+        cv2.line(skel, p0, p1, 1, 1)
+    line_peak = float(cv2.GaussianBlur(strong, (0, 0), 1.0).max())
+    ridge = cv2.GaussianBlur(3.5 * strong + faint, (0, 0), 1.0)
+    floor = line_peak / 0.85  # the faint crests at 0.85 floor, the clear ones at 3 floors
+    yy, xx = np.mgrid[0:size, 0:size].astype(np.float32)
+    d = np.hypot(xx - c[0], yy - c[1]) + 1e-6
+    ux, uy = (xx - c[0]) / d, (yy - c[1]) / d
+    args = (skel.astype(bool), skel.astype(bool), ux, uy, np.zeros_like(ridge), c)
+    kw = dict(crushed_radius=30.0, ridge=ridge, ridge_floor=floor, lobes=False)
+    counts = count_mod.count_cracks(*args, **kw)
+    assert counts.n_radial == 12
+    assert counts.interval[0] <= 8 and counts.interval[1] >= 12
+    monkeypatch.setattr(count_mod, "FLOOR_SPAN", ())
+    assert count_mod.count_cracks(*args, **kw).interval == (12, 12)

@@ -21,8 +21,9 @@ hides the radial's crest, are joined), a track must cross half the annulus (spec
 do not), and each track's crests are counted on every circle. The count is the total on the
 longest stretch of circles where it does not change, and it is reported with that circle's
 radius: forks and cracks that touch change it from circle to circle, and where it holds it
-is least in doubt. The interval comes from stricter and looser track lengths and from the
-other counts that hold for a while in the middle of the annulus. The crossing profile n(r)
+is least in doubt. The interval comes from stricter and looser track lengths, from the
+other counts that hold for a while in the middle of the annulus and from the counts at a lower
+and a higher crest floor. The crossing profile n(r)
 counts crossings on circles further out (scaled up from the part of each circle inside the
 photo); rings are radii where ring-direction pixels cover a
 good part of a turn, read with a tolerance that grows with the radius (oblique views).
@@ -96,6 +97,15 @@ PLATEAU_WIN = 5
 # The counts on every circle of its middle half instead (blips a ring crossing leaves
 # included): 1.00 and 0.96 too, but some easy stars of 6 got intervals up to 14.
 HELD_SHARE = 0.1
+# The interval also holds the counts with the crest floor (ridge_floor) this many times lower
+# and higher: a count that hangs on the floor is in doubt. On dev photos (seeds 962000-962149,
+# found centre) the interval held the truth on 0.79 of the 80 hard counts (0.68 before), 0.94
+# of the 147 medium ones (0.92) and 0.67 of the 36 extreme ones (0.50), with the count itself
+# unchanged; easy intervals stayed as they were (all held the truth, median width 0); the
+# "count varies" warning came with 0.85 of the hard counts off by more than max(1, 15 %)
+# (0.73) and with 0.47 of those within it (0.32). Given the true centre (80 per level): hard
+# 0.75 (0.67), extreme 0.63 (0.58).
+FLOOR_SPAN = (0.7, 1.4)
 # The counting annulus is brought in until its outer circle lies at least FIT_INSIDE inside the
 # photo. Faint cracks start late in the crack map, so the crushed zone came out 2-3 times too
 # wide on many extreme photos and the annulus left the photo ("counting circles outside": 13
@@ -234,24 +244,30 @@ def count_cracks(
     pol, ins = _radial_polar(crack_u8, center, r_out)
     n_theta = pol.shape[0]
     lo_c, hi_c = int(math.floor(r_in)), int(math.ceil(r_out))
-    if ridge is not None and ridge_floor is not None:
-        band, crests = _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, ridge_floor,
-                                  lobes=lobes)
-    else:
-        band = pol[:, lo_c:hi_c + 1].astype(np.uint8)
-        crests = None
-    valid = float(ins[:, lo_c:hi_c + 1].all(axis=1).mean())
     # A crack broken by a gap along its length (real cracks are broken lines) is one track.
     gap = max(3, int(round(0.15 * (hi_c - lo_c)))) | 1
-    band = cv2.morphologyEx(band, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_RECT, (gap, 1)))
+    closer = cv2.getStructuringElement(cv2.MORPH_RECT, (gap, 1))
     link_rows = LINK_PX * n_theta / (2 * math.pi * max(0.5 * (r_in + r_out), 1.0))
+    with_crests = ridge is not None and ridge_floor is not None
+
+    def crest_band(floor):
+        """The crests of the annulus at ``floor`` and their band, closed along the radius."""
+        b, c = _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor, lobes=lobes)
+        return cv2.morphologyEx(b, cv2.MORPH_CLOSE, closer), c
+
+    if with_crests:
+        band, crests = crest_band(ridge_floor)
+    else:
+        band = cv2.morphologyEx(pol[:, lo_c:hi_c + 1].astype(np.uint8), cv2.MORPH_CLOSE, closer)
+        crests = None
+    valid = float(ins[:, lo_c:hi_c + 1].all(axis=1).mean())
     tracks, angles, col, totals = _tracks(band, 0.5, LINK_GAP, link_rows, crests=crests)
-    if ridge is not None and ridge_floor is not None:
+    n_skel = None
+    if with_crests:
         # The crests refine a count that the crack map itself must support: without two
         # skeleton tracks through the annulus there is no star (a soft scene edge raises
         # faint crests too).
-        skel = cv2.morphologyEx(pol[:, lo_c:hi_c + 1].astype(np.uint8), cv2.MORPH_CLOSE,
-                                cv2.getStructuringElement(cv2.MORPH_RECT, (gap, 1)))
+        skel = cv2.morphologyEx(pol[:, lo_c:hi_c + 1].astype(np.uint8), cv2.MORPH_CLOSE, closer)
         n_skel = _tracks(skel, 0.5)[0]
         if n_skel < 2:
             tracks, angles, totals = n_skel, angles[:n_skel], np.full(1, n_skel)
@@ -261,6 +277,12 @@ def count_cracks(
     # annulus: a fork opening there, or two cracks that touch for a while, make either count
     # as likely.
     held = _held_counts(totals) + [tracks]
+    if with_crests and n_skel >= 2:
+        # And the counts at a crest floor FLOOR_SPAN times lower and higher: where faint
+        # cracks and clutter crests stand near the floor, the count hangs on it.
+        for f in FLOOR_SPAN:
+            b, c = crest_band(f * ridge_floor)
+            held.append(_tracks(b, 0.5, LINK_GAP, link_rows, crests=c)[0])
     n_lo, n_hi = min(n_lo, min(held)), max(n_hi, max(held))
     scale_up = 1.0 / max(valid, 1e-6)
     if valid < 0.97:
