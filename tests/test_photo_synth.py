@@ -45,6 +45,22 @@ def test_touching_crossings_count_once():
     assert truth_crossings(truth, 200.0) == 3
 
 
+def test_touching_crossings_share_a_line():
+    """The visible lines behind the merged count: touching crossings, one after another round
+    the circle (across the 0/2pi seam too), share a label; the labels are the count."""
+    from glassfrac.photo.synth import _merge_count, _merge_groups
+
+    r = 100.0
+    angles = [6.27, 0.005, 0.02, 1.0, 1.015, 3.0]  # 1.8 px apart across the seam, then 1.5 px
+    half = [1.0] * 6  # strokes 2 px wide touch when closer than 3 px
+    g = _merge_groups(angles, half, r)
+    assert g[0] == g[1] == g[2] and g[3] == g[4]
+    assert len({g[0], g[3], g[5]}) == 3
+    assert sorted(set(g.tolist())) == [0, 1, 2] and _merge_count(angles, half, r) == 3
+    assert _merge_groups([0.1], [1.0], r).tolist() == [0]
+    assert len(_merge_groups([], [], r)) == 0
+
+
 def test_visibility_measures_the_cracks_against_their_surroundings():
     pat = handmade_star(4, n_radial=8, n_rings=1, branch_prob=0.0)
     kw = dict(seed=3, level="easy", size=(240, 320))

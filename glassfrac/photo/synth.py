@@ -470,17 +470,32 @@ def _crossings(cracks_px, widths_px, center, radius: float, merge: bool = True) 
 def _merge_count(angles, half_widths, radius: float) -> int:
     """Crossings of a circle of ``radius`` [px] at ``angles`` [rad] by strokes of
     ``half_widths`` [px], those that touch (see :func:`_crossings`) counted once."""
-    angles, half = list(angles), list(half_widths)
-    if len(angles) < 2:
-        return len(angles)
-    order = np.argsort(angles)
-    a = np.asarray(angles)[order]
-    hw = np.asarray(half)[order]
-    gap = np.diff(np.r_[a, a[0] + 2 * np.pi]) * radius  # arc to the next crossing [px]
+    groups = _merge_groups(angles, half_widths, radius)
+    return int(groups.max()) + 1 if len(groups) else 0
+
+
+def _merge_groups(angles, half_widths, radius: float) -> np.ndarray:
+    """For each crossing (see :func:`_merge_count`), the index of the visible line it belongs
+    to: crossings whose strokes touch, one after another round the circle, share one."""
+    a = np.mod(np.asarray(angles, float), 2 * np.pi)
+    if len(a) < 2:
+        return np.zeros(len(a), np.intp)
+    order = np.argsort(a)
+    hw = np.asarray(half_widths, float)[order]
+    gap = np.diff(np.r_[a[order], a[order][0] + 2 * np.pi]) * radius  # arc to the next [px]
     touch = gap < hw + np.roll(hw, -1) + 1.0
+    out = np.zeros(len(a), np.intp)
     if touch.all():
-        return 1
-    return int((~touch).sum())
+        return out
+    # A line starts after each crossing that does not touch the next; start counting at one.
+    first = (int(np.argmin(touch)) + 1) % len(a)
+    label = -1
+    for k in range(len(a)):
+        i = (first + k) % len(a)
+        if k == 0 or not touch[(i - 1) % len(a)]:
+            label += 1
+        out[order[i]] = label
+    return out
 
 
 def truth_crossings(truth: dict[str, Any], radius: float, center=None, *, merge: bool = True) -> int:
