@@ -197,9 +197,10 @@ def test_interval_holds_the_count_on_either_side_of_a_fork():
 
 
 def test_interval_holds_the_counts_at_a_lower_and_a_higher_crest_floor(monkeypatch):
-    """Eight clear radials and four faint ones whose crests stand just above the crest floor:
-    the count holds all twelve, but at a floor FLOOR_SPAN times higher the faint ones drop, so
-    the count hangs on the floor and the interval says so. Without the span it would not."""
+    """Eight clear radials and four faint ones whose crests stand just above what a crest must
+    reach (CREST_HEIGHT times the floor): the count holds all twelve, but at a floor FLOOR_SPAN
+    times higher the faint ones drop, so the count hangs on the floor and the interval says
+    so. Without the span it would not."""
     import glassfrac.photo._count as count_mod
 
     size, c = 500, (250.0, 250.0)

@@ -487,7 +487,7 @@ def _merge_groups(angles, half_widths, radius: float) -> np.ndarray:
     out = np.zeros(len(a), np.intp)
     if touch.all():
         return out
-    # A line starts after each crossing that does not touch the next; start counting at one.
+    # A line starts after each crossing that does not touch the next: start on such a line.
     first = (int(np.argmin(touch)) + 1) % len(a)
     label = -1
     for k in range(len(a)):
