@@ -1,13 +1,13 @@
 """Pieces of the radial count: the slanted radial opening, tracks joined across a gap, the
-single-polarity crack map, the fine-scale ridge, the crushed zone's edge and the count's
-interval."""
+single-polarity crack map, the fine-scale ridge, the crushed zone's edge, the count's
+interval and the rings."""
 
 from __future__ import annotations
 
 import cv2
 import numpy as np
 
-from glassfrac.photo._count import _radial_opening, _tracks
+from glassfrac.photo._count import _radial_opening, _rings, _tracks
 from glassfrac.photo._cracks import crack_map
 
 
@@ -226,3 +226,34 @@ def test_interval_holds_the_counts_at_a_lower_and_a_higher_crest_floor(monkeypat
     assert counts.interval[0] <= 8 and counts.interval[1] >= 12
     monkeypatch.setattr(count_mod, "FLOOR_SPAN", ())
     assert count_mod.count_cracks(*args, **kw).interval == (12, 12)
+
+
+def _arcs(shape, center, radii_cover, seed=0):
+    """A mask of ring-direction crack pixels: for each (radius, share) an arc of that share of
+    a turn, starting at a random angle, 1 px wide."""
+    rng = np.random.default_rng(seed)
+    mask = np.zeros(shape, np.uint8)
+    for r, share in radii_cover:
+        start = rng.uniform(0, 360)
+        cv2.ellipse(mask, (int(center[0]), int(center[1])), (int(r), int(r)), 0, start,
+                    start + 360 * share, 1, 1)
+    return mask.astype(bool)
+
+
+def test_two_close_rings_are_both_found():
+    # Rings at 45 and 70 px of a photo whose far corner is 600 px away: a separation of a
+    # twentieth of that (30 px) made them one.
+    c = (300, 300)
+    mask = _arcs((600, 640), c, [(45, 0.6), (70, 0.9)])
+    radii = _rings(mask, *c, r_crushed=15.0, r_far=600.0)
+    assert len(radii) == 2 and abs(radii[0] - 45) <= 3 and abs(radii[1] - 70) <= 3
+
+
+def test_crushed_glass_fading_outwards_is_not_a_ring():
+    # The crushed zone's fine cracks reach past its measured edge (15 px here) and thin out
+    # to 30 px: their cover only fades, so no ring there; a ring apart from them is found.
+    c = (300, 300)
+    felt = [(r, 0.5 - 0.012 * (r - 12)) for r in range(12, 31)]
+    mask = _arcs((600, 640), c, felt + [(90, 0.7)], seed=3)
+    radii = _rings(mask, *c, r_crushed=15.0, r_far=600.0)
+    assert len(radii) == 1 and abs(radii[0] - 90) <= 3

@@ -112,6 +112,18 @@ FLOOR_SPAN = (0.7, 1.4)
 # of 50 extreme dev photos). On 100 dev photos (found centre), extreme: found 0.53 -> 0.66,
 # within max(1, 15 %) 0.16 -> 0.21; hard: 0.36 -> 0.38.
 FIT_INSIDE = 0.8
+# A ring stands apart from the crushed glass: between the crushed zone's measured edge and the
+# ring, the cover (see _rings) must fall to RING_APART of the ring's own. The crushed zone's
+# fine cracks reach a little beyond that edge, and their cover, fading outwards, was taken for
+# a ring just outside it; and two rings closer than a twentieth of the photo were one (a
+# fixed separation, where the band of +-7 % of the radius already tells two rings apart).
+# With the true centre on 80 photos per level (seeds 963000-963079) the ring count was off on
+# 15 easy and 16 medium photos before, 3 and 6 after (hard 46 -> 48, extreme 58 -> 58 of 76);
+# on benchmarks/photo_accuracy.py's three sets (found centre) it is exact on 0.98-0.99 of the
+# easy photos (0.79-0.88 before) and 0.83-0.90 of the medium ones (0.76-0.88), hard 0.14-0.31
+# (0.14-0.33); calibrate_photos.py (seed 0) then fits ring_scale 1.13, ring_growth 1.58 and
+# ring_scatter 0.24 (1.34, 1.64 and 0.32 before; the generator's 1, 1.6 and 0.05).
+RING_APART = 0.3
 
 
 @dataclasses.dataclass
@@ -564,7 +576,8 @@ def _held_counts(totals: np.ndarray) -> list[int]:
 
 def _rings(ring_d, cx, cy, r_crushed, r_far, *, tol=0.07, min_cover=0.3) -> list[float]:
     """Radii where ring pixels cover at least ``min_cover`` of the visible turn, each within a
-    band of +-``tol`` of the radius (oblique views turn rings into ellipses)."""
+    band of +-``tol`` of the radius (oblique views turn rings into ellipses), apart from the
+    crushed zone (see RING_APART) and from each other by the band."""
     import cv2
     from scipy.signal import find_peaks
 
@@ -578,11 +591,13 @@ def _rings(ring_d, cx, cy, r_crushed, r_far, *, tol=0.07, min_cover=0.3) -> list
     any_hit = (cs[:, b] - cs[:, a]) > 0
     vis = inside.mean(axis=0)
     cover = np.where(vis > 0.5, (any_hit & inside).sum(axis=0) / np.maximum(inside.sum(axis=0), 1), 0)
+    full = cover.copy()
     cover[: int(1.3 * r_crushed + 4)] = 0
-    peaks, _ = find_peaks(cover, height=min_cover, prominence=0.12,
-                          distance=max(3, int(0.05 * n_r)))
+    peaks, _ = find_peaks(cover, height=min_cover, prominence=0.12, distance=3)
     out = []
     for p in peaks:
+        if full[int(r_crushed):p].min(initial=1.0) > RING_APART * full[p]:
+            continue  # the crushed zone's own cracks, fading outwards
         # Peaks closer than the band width are one ring seen twice.
         if out and p < out[-1] * (1 + 2 * tol):
             if cover[p] > cover[int(out[-1])]:
