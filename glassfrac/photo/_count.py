@@ -26,7 +26,8 @@ other counts that hold for a while in the middle of the annulus and from the cou
 and a higher crest floor. The crossing profile n(r)
 counts crossings on circles further out (scaled up from the part of each circle inside the
 photo); rings are radii where ring-direction pixels cover a
-good part of a turn, read with a tolerance that grows with the radius (oblique views).
+good part of a turn, read with a tolerance that grows with the radius (oblique views), and
+standing apart from the crushed zone (whose own fine cracks fade outwards past its edge).
 """
 
 from __future__ import annotations
