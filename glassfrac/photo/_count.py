@@ -579,7 +579,6 @@ def _rings(ring_d, cx, cy, r_crushed, r_far, *, tol=0.07, min_cover=0.3) -> list
     """Radii where ring pixels cover at least ``min_cover`` of the visible turn, each within a
     band of +-``tol`` of the radius (oblique views turn rings into ellipses), apart from the
     crushed zone (see RING_APART) and from each other by the band."""
-    import cv2
     from scipy.signal import find_peaks
 
     n_theta = 720
