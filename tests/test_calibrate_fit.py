@@ -215,6 +215,84 @@ def test_branching_growth_matches_monte_carlo():
     del depth
 
 
+def _ring_obs(i, rings, floor=0.0):
+    from glassfrac.calibrate import Observation
+
+    return Observation(row=i + 2, label=f"r{i}", material=get_material("soda-lime"),
+                       material_name="soda-lime", thickness=4e-3, speed=10.0, speed_sigma=0.0,
+                       step=0.02, ring_r0=0.03, reach=0.5, ring_radii=list(rings), ring_floor=floor)
+
+
+def test_ring_alignment_is_the_sum_over_assignments():
+    """The forward recursion equals the brute-force sum over every way to assign the found
+    radii, inner first, to increasing rings of the pattern or to clutter."""
+    import itertools
+    import math
+
+    from glassfrac.calibrate._model import (
+        RING_EDGE, RING_INDICES, RING_SEEN, RING_SPURIOUS, pointwise, to_natural, to_unconstrained,
+    )
+
+    th = {"k": 2.0, "beta": 0.5, "dispersion": 30.0, "branch_prob": 0.02, "branch_decay": 2.0,
+          "ring_scale": 1.2, "ring_growth": 1.7, "ring_scatter": 0.2}
+    rings = [0.03 * 1.2 * 1.7, 0.03 * 1.2 * 1.7**2 * 1.1, 0.03 * 1.2 * 1.7**4 * 0.95]
+    floor = 0.03 * 1.3
+    data = build_data([_ring_obs(0, rings, floor), _ring_obs(1, [])])
+    got = np.asarray(pointwise(to_unconstrained(th), data)["rings"])[:2]
+    nat = {k: float(v) for k, v in to_natural(to_unconstrained(th)).items()}
+    mu = np.log(nat["ring_scale"]) + np.arange(RING_INDICES) * np.log(nat["ring_growth"])
+    seen = RING_SEEN / (1 + np.exp(-(mu - math.log(floor / 0.03)) / RING_EDGE))
+    x = np.log(np.array(rings) / 0.03)
+    log_reach = math.log(0.5 / 0.03)
+    lo = max(math.log(floor / 0.03), log_reach - math.log(100.0))
+    spurious = RING_SPURIOUS / max(log_reach - lo, 1.0)
+    sd = nat["ring_scatter"]
+    total = 0.0
+    for a in itertools.product([None, *range(RING_INDICES)], repeat=len(rings)):
+        used = [j for j in a if j is not None]
+        if any(b <= c for c, b in zip(used, used[1:])):
+            continue
+        p = 1.0
+        for xm, j in zip(x, a):
+            if j is None:
+                p *= spurious
+            else:
+                p *= ((1 - RING_SPURIOUS) * seen[j] * math.exp(-0.5 * ((xm - mu[j]) / sd) ** 2)
+                      / (sd * math.sqrt(2 * math.pi)))
+        last = max(used) if used else -1
+        for j in range(last):
+            if j not in used:
+                p *= 1 - seen[j]
+        total += p
+    assert got[0] == pytest.approx(math.log(total), rel=1e-6)
+    assert got[1] == 0.0
+
+
+def test_missing_and_clutter_rings_do_not_bias_the_ring_fit():
+    """Photos lose rings (inside the crushed zone, too little of a turn) and find clutter
+    arcs; the m-th found ring is then not the pattern's m-th. Rings at 1.2 r0 1.6^i with
+    spread 0.05, a floor hiding the first ring on half the rows, a quarter of the others
+    missed at random and a clutter ring on a fifth of the rows: the MAP still gives the
+    spread, the scale and the growth."""
+    from glassfrac.calibrate._fit import fit_map
+
+    rng = np.random.default_rng(4)
+    scale, growth, spread, r0 = 1.2, 1.6, 0.05, 0.03
+    obs = []
+    for i in range(80):
+        true = scale * r0 * growth ** np.arange(6) * np.exp(spread * rng.standard_normal(6))
+        floor = 1.5 * scale * r0 if i % 2 else 0.0
+        keep = (true > floor) & (rng.uniform(size=6) < 0.75)
+        found = list(true[keep])
+        if rng.uniform() < 0.2:
+            found.append(float(np.exp(rng.uniform(np.log(floor or r0), np.log(0.5)))))
+        obs.append(_ring_obs(i, sorted(found), floor))
+    fit = fit_map(build_data(obs))
+    assert fit.values["ring_scale"] == pytest.approx(scale, rel=0.05)
+    assert fit.values["ring_growth"] == pytest.approx(growth, rel=0.03)
+    assert 0.03 < fit.values["ring_scatter"] < 0.08
+
+
 def test_crossing_profiles_and_rings_inform_their_parameters():
     """Profiles drawn from the branching process and rings at r0 g^i are recovered."""
     from glassfrac.calibrate import Observation, calibrate_observations

@@ -6,7 +6,11 @@ squares (the negative-binomial and Poisson terms are not residuals), so Gauss-Ne
 Levenberg-Marquardt do not apply; BFGS builds an 8x8 inverse-Hessian approximation for next to
 nothing and converges superlinearly, where Newton would need a Hessian per step and Nelder-Mead
 would ignore the gradient. The start is the prior median with k and beta from a log-log
-least-squares line through the counts, so the optimiser starts near the answer.
+least-squares line through the counts, so the optimiser starts near the answer. With ring radii,
+ring_scale and ring_growth start at the best point of a grid of the ring term: the found rings
+are aligned with the pattern's (glassfrac.calibrate._model), so the ring term has a local
+maximum wherever the scale moves the found rings by a whole ring index, and BFGS from the prior
+median could climb the wrong one.
 
 The posterior uses ``emcee.EnsembleSampler`` with ``vectorize=True`` over a jit-compiled
 ``vmap`` of the log posterior, so one call evaluates every walker. Walkers start in a small
@@ -31,9 +35,12 @@ import optimistix as optx
 from .._errors import GlassfracError
 from ..materials import GlassfracWarning
 from ._model import (
+    _INDEX,
     PARAMETER_NAMES,
     PARAMETERS,
     ObservationData,
+    _ring_log_lik,
+    log_prior,
     log_posterior,
     log_posterior_active_batch,
     natural_values,
@@ -129,7 +136,35 @@ def _initial_guess(data: ObservationData) -> np.ndarray:
         if 0.05 < slope < 3:
             values["beta"] = float(slope)
             values["k"] = float(np.exp(intercept))
-    return to_unconstrained(values)
+    u = to_unconstrained(values)
+    if float(np.asarray(data.ring_mask).sum()) > 0:
+        u = np.asarray(_ring_start(jnp.asarray(u), data))
+    return u
+
+
+# The grid of the ring start (_initial_guess): log ring_scale, log(ring_growth - 1), and the
+# ring_scatter it is scored at (wide enough that the grid's steps do not miss a maximum).
+_RING_GRID_SCALE = np.linspace(-2.5, 2.5, 101)
+_RING_GRID_GROWTH = np.linspace(math.log(0.1), math.log(4.0), 38)
+_RING_GRID_SCATTER = 0.1
+
+
+@jax.jit
+def _ring_start(u, data):
+    """``u`` with ring_scale and ring_growth at the best point of the grid of the ring term
+    plus their prior (ring_scatter at _RING_GRID_SCATTER)."""
+    i_s, i_g, i_sd = _INDEX["ring_scale"], _INDEX["ring_growth"], _INDEX["ring_scatter"]
+    ls, lg = jnp.meshgrid(jnp.asarray(_RING_GRID_SCALE), jnp.asarray(_RING_GRID_GROWTH))
+    ls, lg = ls.ravel(), lg.ravel()
+
+    def score(a, b):
+        v = u.at[i_s].set(a).at[i_g].set(b).at[i_sd].set(math.log(_RING_GRID_SCATTER))
+        th = {"ring_scale": jnp.exp(a), "ring_growth": 1.0 + jnp.exp(b),
+              "ring_scatter": jnp.asarray(_RING_GRID_SCATTER)}
+        return jnp.sum(_ring_log_lik(th, data)) + log_prior(v)
+
+    best = jnp.argmax(jax.vmap(score)(ls, lg))
+    return u.at[i_s].set(ls[best]).at[i_g].set(lg[best])
 
 
 def fit_map(data: ObservationData, *, rtol: float = 1e-8, atol: float = 1e-8,

@@ -100,8 +100,18 @@ Likelihood, one term per kind of data (each observation contributes what it has)
   growth T matches the generator's own crossings within 1% (1 to 19 steps), and the
   profiles of easy glass photos grow as T at p = 0.02; the excess is not located yet (the
   PMMA photos' rings, circles mostly outside the photo are suspects).
-* ring radii: ``log r_i ~ Normal(log(ring_scale r0_phys) + i log(ring_growth), ring_scatter)``
-  for the i-th ring from the centre, r0_phys the physics default of :func:`glassfrac.params.pattern_params`.
+* ring radii: the pattern's i-th ring lies at ``log r_i ~ Normal(log(ring_scale r0_phys) +
+  i log(ring_growth), ring_scatter)``, r0_phys the physics default of
+  :func:`glassfrac.params.pattern_params`. A photo does not show every ring: one inside the
+  crushed zone cannot be seen (the observation's ``ring_floor``), an arc that covers too little
+  of a turn or is faint is not found, and a clutter arc can be taken for a ring. So the found
+  radii, inner first, are aligned with the pattern's rings (the m-th found ring is not taken
+  for the m-th ring): each ring outside the floor is found with probability RING_SEEN, a
+  found radius is no ring of the pattern with probability RING_SPURIOUS (uniform in log radius
+  out to the reach), and the likelihood sums over every increasing assignment of found radii
+  to rings (a forward recursion over the rings, :func:`_ring_log_lik`). Rings missed between
+  found ones count against the assignment; rings beyond the last found one do not (a pattern
+  has only so many rings).
 * ring counts without radii: Poisson around the number of rings ``r0 g^i`` inside the reach,
   ``softplus(log(reach / r0) / log g + 1/2)`` (the smooth version of floor(x) + 1).
 """
@@ -161,6 +171,21 @@ MAX_DEPTH = 6
 # is 30 steps at the default step of 1/60 of the diagonal).
 MAX_STEPS = 96
 _GH_X, _GH_W = np.polynomial.hermite.hermgauss(9)
+# The ring alignment (module docstring, _ring_log_lik): the pattern's rings an assignment may
+# use (at growth 1.2 the last is 15 times as far out as the first), the chance that a ring
+# outside the floor is found, the chance that a found ring is none of the pattern's, and the
+# width [log radius] of the floor's soft edge. On 60 rendered easy photos of generated breaks (soda-lime and
+# PMMA, 1000 px, as in benchmarks/calibrate_photos.py) the analysis found 0.90 of the
+# pattern's rings outside 1.3 crushed-zone radii and inside its last found ring, 6 of its 277
+# rings were none of the pattern's, and on 0.33 of the photos the m-th found ring was not the
+# pattern's m-th (a ring in the crushed zone or one missed), which the model that took it for
+# the m-th read as ring_scatter 0.24 where the generator's spread is 0.05. The constants lean
+# to worse photos than these renders: 0.85 and 0.05.
+RING_INDICES = 16
+RING_SEEN = 0.85
+RING_SPURIOUS = 0.05
+RING_EDGE = 0.15
+_LOG_ZERO = -1.0e30
 
 
 @dataclasses.dataclass(frozen=True)
@@ -279,7 +304,9 @@ class Observation:
         reach: how far rings can reach [m] (half the smaller pane side).
         n_radial: radial count, or None.
         crossings: (radius [m], count) pairs of the crossing profile, outside the crushed zone.
-        ring_radii: ring radii [m], inner first.
+        ring_radii: ring radii [m], inner first (not necessarily every ring of the pattern).
+        ring_floor: radius [m] inside which no ring can be seen (a photo's crushed zone; 0
+            for hand-measured radii).
         n_rings: ring count (used when there are no ring radii), or None.
         photo_sha256, measurement: the photo's hash and the extraction result (photos only).
             With a measurement, ``n_radial`` is the count of visible lines on the circle of
@@ -303,6 +330,7 @@ class Observation:
     n_radial: int | None = None
     crossings: list[tuple[float, float]] = dataclasses.field(default_factory=list)
     ring_radii: list[float] = dataclasses.field(default_factory=list)
+    ring_floor: float = 0.0
     n_rings: int | None = None
     photo: str | None = None
     photo_sha256: str | None = None
@@ -327,8 +355,8 @@ class ObservationData(eqx.Module):
     cross_count: jax.Array  # (N, J)
     cross_mask: jax.Array  # (N, J) valid increment from j-1 to j (j >= 1)
     ring_log_ratio: jax.Array  # (N, M) log(r_i / r0_phys)
-    ring_index: jax.Array  # (N, M)
     ring_mask: jax.Array  # (N, M)
+    ring_log_floor: jax.Array  # (N,) log(ring_floor / r0_phys), very low without a floor
     ring_count: jax.Array  # (N,)
     ring_count_mask: jax.Array  # (N,)
     ring_log_reach: jax.Array  # (N,) log(reach / r0_phys)
@@ -405,7 +433,7 @@ def build_data(observations: list[Observation], *, pad_to: int | None = None) ->
     cc = np.zeros((n, J))
     cm = np.zeros((n, J))
     rl = np.zeros((n, M))
-    ri = np.tile(np.arange(M, dtype=float), (n, 1))
+    floor = np.full(n, -30.0)
     rm = np.zeros((n, M))
     rc = np.zeros(n)
     rcm = np.zeros(n)
@@ -444,6 +472,8 @@ def build_data(observations: list[Observation], *, pad_to: int | None = None) ->
             rc[i] = o.n_rings
             rcm[i] = 1.0
         reach[i] = math.log(o.reach / o.ring_r0)
+        if o.ring_floor > 0:
+            floor[i] = math.log(o.ring_floor / o.ring_r0)
     # Windows cut into chunks, the rows of a dense table: fixed shapes that vmap over walkers
     # reduces along an axis, with little padding however the windows' widths vary.
     W = _KERNEL_CHUNK
@@ -476,7 +506,7 @@ def build_data(observations: list[Observation], *, pad_to: int | None = None) ->
     return ObservationData(
         v_star=f(vs), log_speed_sigma=f(sig), n_radial=f(nr), radial_mask=f(rmask),
         cross_steps=f(cs), cross_count=f(cc), cross_mask=f(cm), ring_log_ratio=f(rl),
-        ring_index=f(ri), ring_mask=f(rm), ring_count=f(rc), ring_count_mask=f(rcm),
+        ring_mask=f(rm), ring_log_floor=f(floor), ring_count=f(rc), ring_count_mask=f(rcm),
         ring_log_reach=f(reach), count_steps=f(c_index), count_branch_mask=f(c_branch),
         crowd_delta=f(c_delta), crowd_sigma=f(c_sigma), crowd_mask=f(c_mask),
         photo_mask=f(p_mask), found_mask=f(found), kernel_start=f(k_start), kernel_row=f(k_row),
@@ -987,11 +1017,8 @@ def pointwise(u, data: ObservationData) -> dict[str, jax.Array]:
     pois = inc * jnp.log(rate) - rate - jax.scipy.special.gammaln(inc + 1.0)
     cross = jnp.sum(jnp.where(valid, pois, 0.0), axis=1)
 
-    # Ring radii: lognormal around r0 g^i.
-    mu = jnp.log(th["ring_scale"]) + data.ring_index * jnp.log(th["ring_growth"])
-    z = (data.ring_log_ratio - mu) / th["ring_scatter"]
-    ring_lp = -0.5 * z**2 - jnp.log(th["ring_scatter"]) - 0.5 * math.log(2 * math.pi)
-    rings = jnp.sum(jnp.where(data.ring_mask > 0, ring_lp, 0.0), axis=1)
+    # Ring radii: lognormal around r0 g^i, aligned with the pattern's rings.
+    rings = _ring_log_lik(th, data)
 
     # Ring counts without radii.
     x = (data.ring_log_reach - jnp.log(th["ring_scale"])) / jnp.log(th["ring_growth"])
@@ -999,6 +1026,45 @@ def pointwise(u, data: ObservationData) -> dict[str, jax.Array]:
     rc = data.ring_count * jnp.log(lam) - lam - jax.scipy.special.gammaln(data.ring_count + 1.0)
     ring_counts = jnp.where(data.ring_count_mask > 0, rc, 0.0)
     return {"radial": radial, "crossings": cross, "rings": rings, "ring_counts": ring_counts}
+
+
+def _cum_log_sum_exp(x):
+    """log(cumsum(exp(x))) along axis 1. (``jax.lax.cumlogsumexp`` is 20 times slower on the
+    CPU, and the ring term is evaluated for every walker at every sampler step.) Entries that
+    underflow are held at the smallest positive float, so their gradient is 0, not NaN."""
+    top = jnp.max(x, axis=1, keepdims=True)
+    tiny = jnp.finfo(x.dtype).tiny
+    return jnp.log(jnp.maximum(jnp.cumsum(jnp.exp(x - top), axis=1), tiny)) + top
+
+
+def _ring_log_lik(th, data: ObservationData) -> jax.Array:
+    """Log-likelihood (N,) of each observation's found ring radii (module docstring): the
+    sum over increasing assignments of found radii to the pattern's rings 0..RING_INDICES-1,
+    each found radius also possibly spurious, by a forward recursion over the found radii.
+    State k of a row: its last assigned radius is ring k - 1 (k = 0: none yet). Rows without
+    radii give 0."""
+    n = data.ring_log_ratio.shape[0]
+    sd = th["ring_scatter"]
+    mu = jnp.log(th["ring_scale"]) + jnp.arange(RING_INDICES) * jnp.log(th["ring_growth"])
+    seen = RING_SEEN * jax.nn.sigmoid((mu[None, :] - data.ring_log_floor[:, None]) / RING_EDGE)
+    log_seen = jnp.log(jnp.clip(seen, 1e-12, None))
+    # cum_miss[:, k]: log of missing rings 0..k-1
+    cum_miss = jnp.concatenate([jnp.zeros((n, 1)), jnp.cumsum(jnp.log1p(-seen), axis=1)], axis=1)
+    # A spurious radius: uniform in log radius from the floor (or 100 times in) to the reach.
+    lo = jnp.maximum(data.ring_log_floor, data.ring_log_reach - math.log(100.0))
+    log_spurious = math.log(RING_SPURIOUS) - jnp.log(jnp.maximum(data.ring_log_reach - lo, 1.0))
+    alpha = jnp.full((n, RING_INDICES + 1), _LOG_ZERO).at[:, 0].set(0.0)
+    for m in range(data.ring_log_ratio.shape[1]):
+        z = (data.ring_log_ratio[:, m:m + 1] - mu[None, :]) / sd
+        emit = (log_seen - 0.5 * z**2 - jnp.log(sd) - 0.5 * math.log(2 * math.pi)
+                + math.log1p(-RING_SPURIOUS))
+        # Into ring j from any state k <= j, missing rings k..j-1 on the way.
+        reach_j = _cum_log_sum_exp(alpha - cum_miss)[:, :RING_INDICES]
+        real = emit + cum_miss[:, :RING_INDICES] + reach_j
+        new = jnp.concatenate([jnp.full((n, 1), _LOG_ZERO), real], axis=1)
+        new = jnp.logaddexp(new, alpha + log_spurious[:, None])
+        alpha = jnp.where(data.ring_mask[:, m:m + 1] > 0, new, alpha)
+    return jax.scipy.special.logsumexp(alpha, axis=1)
 
 
 def log_likelihood(u, data: ObservationData):

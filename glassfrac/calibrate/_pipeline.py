@@ -79,6 +79,9 @@ def observation(row: ManifestRow, measurement: dict[str, Any] | None = None,
                              if float(r) > crushed]
             obs.ring_radii = [float(r) * scale for r in measurement.get("ring_radii_px") or []
                               if float(r) > crushed]
+            # The analysis looks for rings outside about 1.3 crushed-zone radii
+            # (glassfrac.photo._count): a ring of the pattern further in cannot be found.
+            obs.ring_floor = 1.3 * crushed * scale
     return obs
 
 
