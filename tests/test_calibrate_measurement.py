@@ -420,22 +420,39 @@ def test_profile_points_leave_out_crowded_circles_and_dips():
 
     scale = 1e-4  # m per px
     # 40 crossings 2 cm out (1257 px of circle, 31 px apart) with 9 px merge distance: crowded.
-    # Further out they spread; 11 then 12 is a dip of one crossing and its recovery.
+    # Further out they spread; 11 then 12 is a dip of one crossing and its recovery, which the
+    # isotonic fit pools with the count before it.
     prof = [(0.02, 40.0), (0.10, 12.0), (0.12, 11.0), (0.14, 12.0), (0.16, 13.0)]
     o = _obs(0, 12, measurement={"n_radial": 12, "count_radius_px": 300.0, "crack_width_px": 8.0},
              scale=scale)
     o.crossings = prof
     kept = _profile_points(o)
     assert [r for r, _ in kept] == [0.10, 0.12, 0.14, 0.16]
-    assert [c for _, c in kept] == [12.0, 12.0, 12.0, 13.0]
+    assert [c for _, c in kept] == [11.5, 11.5, 12.0, 13.0]
     # The rule is the merge table's, with the walk's sideways spread: the first circle is far
     # beyond the limit.
     per = 40 / (2 * math.pi * 0.02)
     sigma = lateral_sd_steps(0.02 / STEP, o.curviness, o.jaggedness) * STEP
     assert float(merge_probability(per * 9 * scale, per * sigma)) > 3 * PROFILE_MAX_MERGED
-    # Without a crack width (hand data) nothing is left out, the dips are still raised.
+    # Without a crack width (hand data) nothing is left out, and the fit still never falls.
     o.measurement = None
-    assert [c for _, c in _profile_points(o)] == [40.0, 40.0, 40.0, 40.0, 40.0]
+    fit = [c for _, c in _profile_points(o)]
+    assert fit == pytest.approx([17.6] * 5)
+
+
+def test_profile_noise_is_not_read_as_branching():
+    """A flat profile with one crossing too many or too few on some circles (a clutter run, a
+    faint stretch) keeps its level: raising each count to the largest inside it would keep
+    every spike and grow the profile by them."""
+    from glassfrac.calibrate._model import _profile_points
+
+    o = _obs(0, 20)
+    o.crossings = [(0.02 * (i + 1), float(c)) for i, c in
+                   enumerate([20, 21, 20, 19, 20, 22, 20, 20, 19, 21, 20, 20])]
+    fit = np.array([c for _, c in _profile_points(o)])
+    assert np.all(np.diff(fit) >= 0)
+    assert fit[-1] - fit[0] < 1.0
+    assert fit.mean() == pytest.approx(20.17, abs=0.01)
 
 
 def test_found_centre_counts_are_truncated_below_two():

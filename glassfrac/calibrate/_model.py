@@ -94,12 +94,10 @@ Likelihood, one term per kind of data (each observation contributes what it has)
   radius of rho steps (as for the photo counts); the increments of the observed
   profile between successive radii are Poisson with mean ``c(r_prev) (T(s)/T(s_prev) - 1)``
   (branching is Markov in the current count, so increments are close to independent). The
-  profile has no crowding model: its crowded circles are left out and each count is raised
-  to the largest inside it (:func:`_profile_points`). Known bias: on rendered photos of
-  patterns generated with p = 0.02 the fit gives p about 0.035 (calibration/README.md). The
-  growth T matches the generator's own crossings within 1% (1 to 19 steps), and the
-  profiles of easy glass photos grow as T at p = 0.02; the excess is not located yet (the
-  PMMA photos' rings, circles mostly outside the photo are suspects).
+  profile has no crowding model: its crowded circles are left out, and the counts are replaced
+  by their isotonic fit (non-decreasing outwards; :func:`_profile_points`). The growth T
+  matches the generator's own crossings within 1% (1 to 19 steps). On rendered photos of
+  patterns generated with p = 0.02 the fit gives p 0.022 to 0.024 (calibration/README.md).
 * ring radii: the pattern's i-th ring lies at ``log r_i ~ Normal(log(ring_scale r0_phys) +
   i log(ring_growth), ring_scatter)``, r0_phys the physics default of
   :func:`glassfrac.params.pattern_params`. A photo does not show every ring: one inside the
@@ -128,6 +126,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import gammaln
+from scipy.optimize import isotonic_regression
 from scipy.special import gammaln as gammaln_np
 
 from .._errors import GlassfracError
@@ -567,10 +566,17 @@ def _profile_points(o: Observation) -> list[tuple[float, float]]:
     """The crossing profile of an observation as the model reads it: sorted by radius, the
     crowded circles of a photo (more than PROFILE_MAX_MERGED of the gaps below the merge
     distance, when the analysis gave its crack width and the photo its scale) left out, and
-    each count raised to the largest one inside it. Cracks only multiply outwards in the
-    model, so a circle that shows fewer crossings than one inside it has missed some (a faint
-    stretch, a crack ending, the photo's edge): read literally, every such dip and recovery
-    would count as new branches."""
+    the counts replaced by their isotonic (least-squares non-decreasing) fit. Cracks only
+    multiply outwards in the model, so a circle that shows fewer crossings than one inside it
+    is off (a faint stretch or a crack's end missed, a clutter run counted): read literally,
+    every dip and recovery would count as new branches. Raising each count to the largest one
+    inside it instead keeps every count that is too high and so ratchets the noise up: on
+    benchmarks/calibrate_photos.py's photos (seeds 0-2, MAP) branch_prob came out 0.034, 0.035
+    and 0.033 that way, 0.024, 0.022 and 0.022 with the isotonic fit (generator: 0.02). From
+    the render's true crossings of 60 such photos (crowded circles left out; crossings whose
+    strokes touch count once) they give 0.017 and 0.013: where there is no noise to average
+    out, the isotonic fit also pools the dips of a young branch that still touches its
+    parent."""
     prof = sorted(o.crossings)
     width = o.measurement.get("crack_width_px") if o.measurement else None
     if prof and width is not None and o.pixel_scale:
@@ -583,11 +589,10 @@ def _profile_points(o: Observation) -> list[tuple[float, float]]:
             if float(_table_lookup_np(table, per * delta, per * sigma)) <= PROFILE_MAX_MERGED:
                 kept.append((r, c))
         prof = kept
-    out, top = [], 0.0
-    for r, c in prof:
-        top = max(top, float(c))
-        out.append((r, top))
-    return out
+    if not prof:
+        return []
+    fit = isotonic_regression([float(c) for _, c in prof]).x
+    return [(r, float(c)) for (r, _), c in zip(prof, fit)]
 
 
 def lateral_sd_steps(rho: float, curviness: float, jaggedness: float) -> float:
