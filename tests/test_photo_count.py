@@ -124,7 +124,7 @@ def test_counting_circles_are_kept_inside_the_photo():
     rng = np.random.default_rng(1)
     img = np.clip(img + rng.normal(0, 0.003, img.shape), 0, 1).astype(np.float32)
     cm = crack_map(img)
-    counts = count_cracks(cm.skeleton, cm.mask, cm.ux, cm.uy, cm.texture, c, crushed_radius=70.0,
+    counts = count_cracks(cm.skeleton, cm.ux, cm.uy, c, crushed_radius=70.0,
                           ridge=cm.ridge_fine, ridge_floor=cm.threshold[1])
     assert counts.valid_fraction >= FIT_INSIDE
     # unfitted, the annulus would run from 2.5 crushed radii (+1 % of the short side) to
@@ -154,13 +154,13 @@ def test_crushed_zone_is_where_the_radials_begin_together():
     rng = np.random.default_rng(1)
     img = np.clip(img + rng.normal(0, 0.003, img.shape), 0, 1).astype(np.float32)
     cm = crack_map(img)
-    counts = count_cracks(cm.skeleton, cm.mask, cm.ux, cm.uy, cm.texture, c)
+    counts = count_cracks(cm.skeleton, cm.ux, cm.uy, c)
     assert abs(counts.crushed_radius - 40.0) <= 6.0
     start = float(np.percentile(starts, START_PERCENTILE))
     assert start > 55.0
     assert abs(counts.count_radii[0] - (COUNT_GAP * start + 8.0)) <= 10.0
     # the same arrays with the crushed zone given: it is used for both
-    given = count_cracks(cm.skeleton, cm.mask, cm.ux, cm.uy, cm.texture, c, crushed_radius=40.0)
+    given = count_cracks(cm.skeleton, cm.ux, cm.uy, c, crushed_radius=40.0)
     assert given.crushed_radius == 40.0
     assert abs(given.count_radii[0] - (COUNT_GAP * 40.0 + 8.0)) <= 1.0
 
@@ -190,7 +190,7 @@ def test_interval_holds_the_count_on_either_side_of_a_fork():
     rng = np.random.default_rng(1)
     img = np.clip(img + rng.normal(0, 0.003, img.shape), 0, 1).astype(np.float32)
     cm = crack_map(img)
-    counts = count_cracks(cm.skeleton, cm.mask, cm.ux, cm.uy, cm.texture, tuple(c),
+    counts = count_cracks(cm.skeleton, cm.ux, cm.uy, tuple(c),
                           crushed_radius=40.0, ridge=cm.ridge_fine, ridge_floor=cm.threshold[1])
     assert counts.n_radial in (10, 11)
     assert counts.interval == (10, 11)
@@ -219,7 +219,7 @@ def test_interval_holds_the_counts_at_a_lower_and_a_higher_crest_floor(monkeypat
     yy, xx = np.mgrid[0:size, 0:size].astype(np.float32)
     d = np.hypot(xx - c[0], yy - c[1]) + 1e-6
     ux, uy = (xx - c[0]) / d, (yy - c[1]) / d
-    args = (skel.astype(bool), skel.astype(bool), ux, uy, np.zeros_like(ridge), c)
+    args = (skel.astype(bool), ux, uy, c)
     kw = dict(crushed_radius=30.0, ridge=ridge, ridge_floor=floor, lobes=False)
     counts = count_mod.count_cracks(*args, **kw)
     assert counts.n_radial == 12

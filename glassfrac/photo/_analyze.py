@@ -242,7 +242,7 @@ def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug
     else:
         wc = (cx * scale, cy * scale)
     m.center_xy = (wc[0] / scale, wc[1] / scale)
-    counts = count_cracks(cm.skeleton, cm.mask, cm.ux, cm.uy, cm.texture, wc,
+    counts = count_cracks(cm.skeleton, cm.ux, cm.uy, wc,
                           ridge=cm.ridge_fine, ridge_floor=cm.threshold[1],
                           lobes=cm.polarity_mode == "both")
     if keep_debug:

@@ -175,10 +175,8 @@ def _runs(hit: np.ndarray, max_run: int) -> tuple[int, np.ndarray]:
 
 def count_cracks(
     skeleton: np.ndarray,
-    mask: np.ndarray,
     ux: np.ndarray,
     uy: np.ndarray,
-    texture: np.ndarray,
     center: tuple[float, float],
     *,
     crushed_radius: float | None = None,
