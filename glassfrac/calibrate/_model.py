@@ -179,7 +179,10 @@ _GH_X, _GH_W = np.polynomial.hermite.hermgauss(9)
 # rings were none of the pattern's, and on 0.33 of the photos the m-th found ring was not the
 # pattern's m-th (a ring in the crushed zone or one missed), which the model that took it for
 # the m-th read as ring_scatter 0.24 where the generator's spread is 0.05. The constants lean
-# to worse photos than these renders: 0.85 and 0.05.
+# to worse photos than these renders: 0.85 and 0.05. The fit hardly depends on them: on
+# calibrate_photos.py's photos (seeds 0-2, MAP), RING_SEEN from 0.6 to 0.95 and RING_SPURIOUS
+# from 0.01 to 0.15 moved ring_scale and ring_growth by about 0.001 and ring_scatter by under
+# 0.002.
 RING_INDICES = 16
 RING_SEEN = 0.85
 RING_SPURIOUS = 0.05
