@@ -62,7 +62,10 @@ SEED0 = 7_450_000
 # (the count read on the longest stretch of circles where it holds, crests counted rather
 # than the band's runs, the threshold floor lowered for thin lines far above the noise, a
 # single straight crack not taken for a star) was chosen on the dev set 962000-962149 and
-# measured on the same held-out seeds. Seeds 930000-930029 were the dev set of rework 4
+# measured on the same held-out seeds. The second look at quiet photos with a lower crack
+# threshold (glassfrac.photo._analyze.FAINT_FLOOR, session 14) was chosen on the same dev set
+# and then run on sets A, B and C: 5 counts within max(1, 15 %) gained (1, 2 and 2), none
+# lost, the same false stars. Seeds 930000-930029 were the dev set of rework 4
 # (ridge-crest counting); 920000-920029 were used in rework 3 (dev set), 900000-900039 while
 # reworking the counting (rework 2); earlier development used 0-99, 1000-1099 and 5000-5099.
 # Bin edges of the visibility report (see main).

@@ -363,3 +363,40 @@ def test_wide_cracks_are_counted_at_a_lower_resolution():
     m = analyze(img, max_side=1024)
     assert m.working_scale == 1.0
     assert not m.found or abs(m.n_radial - truth_crossings(truth, m.count_radius_px)) > 1
+
+
+# A smooth background behind text, boxes and a watermark: their strong edges keep the crack
+# map's floor and the count's relative bars up, while the cracks are drawn at 9-12 % of the
+# light.
+_QUIET = {"background": ("gradient",), "text": 3, "boxes": 2, "watermark": True}
+
+
+def test_faint_cracks_on_a_quiet_background_are_counted_with_a_lower_floor(monkeypatch):
+    import glassfrac.photo._analyze as analyze_mod
+    from glassfrac.photo.synth import truth_crossings
+
+    pat = handmade_star(1, n_radial=12, n_rings=1)
+    img, truth = render_photo(pat, seed=1, level="easy", size=(480, 640),
+                              overrides={**_QUIET, "contrast": (0.09, 0.12)})
+    m = analyze(img)
+    assert m.found, m.reason
+    assert abs(m.n_radial - truth_crossings(truth, m.count_radius_px)) <= 1
+    assert np.hypot(*np.subtract(m.center_xy, truth["center_xy"])) < 10
+    assert any("faint cracks" in w for w in m.warnings)
+    # At the usual floor no star is found: the second look is what counts it.
+    monkeypatch.setattr(analyze_mod, "FAINT_QUIET", 0.0)
+    assert not analyze(img).found
+
+
+@pytest.mark.parametrize("seed", [1, 5])
+def test_the_lower_floor_makes_no_star_of_text_and_boxes(seed):
+    # The same photos with no cracks drawn (nor crushed glass, flakes or glints): quiet, and
+    # analysed again at the lower floor, where a box corner under the watermark (seed 1) once
+    # passed as a star of 3.
+    pat = handmade_star(seed, n_radial=12, n_rings=1)
+    img, _ = render_photo(pat, seed=seed, level="easy", size=(480, 640),
+                          overrides={**_QUIET, "contrast": (0.0, 0.0), "crushed": (0.0, 0.0),
+                                     "flakes": 0, "glints": 0})
+    m = analyze(img)
+    assert not m.found
+    assert m.reason and m.n_radial is None

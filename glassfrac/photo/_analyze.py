@@ -3,8 +3,9 @@
 The steps of the data flow in order: gray at a working resolution, crack map, impact centre
 (found or given), counts on circles, optional tempered-glass fragment statistics; the result
 is reported in the photo's own pixels. A photo whose cracks come out wide at the working
-resolution (a close-up) is analysed again at a lower one (see WIDE_PX). A photo without a
-crack star gets ``found=False`` and a reason, never a made-up count.
+resolution (a close-up) is analysed again at a lower one (see WIDE_PX), and a quiet photo in
+which no star was found is analysed again with a lower crack threshold (see FAINT_FLOOR). A
+photo without a crack star gets ``found=False`` and a reason, never a made-up count.
 """
 
 from __future__ import annotations
@@ -58,6 +59,27 @@ WIDE_PX = 5.0
 WIDE_TARGET = 3.0
 WIDE_SUPPORT = 0.75
 MIN_WIDE_SIDE = 160
+# Faint cracks on a quiet background: the crack map's threshold floor (HIGH_FLOOR, a Weber
+# contrast of 4 %) is there for JPEG blocks and the soft edges of clean scenes, and the
+# relative bars of the count follow the strongest lines (text, boxes). Cracks of 1.5-2 %
+# against a smooth sky or wall then never reach the map, though a person counts them at once.
+# So where no star was found and the photo is quiet (the ridge of 90 % of its pixels under
+# FAINT_QUIET times FAINT_FLOOR), it is analysed again with the floor at FAINT_FLOOR, and that
+# answer is kept, with a warning, if it finds a star (every check of a found centre passed)
+# and at least FAINT_SUPPORT of the crack pieces point at its centre (a box corner under a
+# watermark passed the usual 0.22 as a star of 3; rings are left out, or the rim of a blurred
+# cup supports its centre). On 150 dev photos per level (seeds 962000-962149, found centre)
+# this took hard photos within max(1, 15 %) from 0.313 to 0.353 (7 answers kept, 6 of them
+# within), medium from 0.933 to 0.940 and extreme from 0.087 to 0.093, easy unchanged; none
+# of 144 crack-free scene crops became a star (at FAINT_QUIET 0.2: one did, and 3 of 5
+# extreme answers kept were off). On the held-out sets of benchmarks/photo_accuracy.py (960
+# star photos) it gained 5 counts within max(1, 15 %), lost none, and made no false star.
+# Lowering HIGH_FLOOR itself to 0.02 instead cost easy photos exact counts (0.967 -> 0.933)
+# and medium ones 0.933 -> 0.900 within max(1, 15 %): cracks far above the floor gain
+# nothing from it, and clutter enters.
+FAINT_FLOOR = 0.02
+FAINT_QUIET = 0.15
+FAINT_SUPPORT = 0.3
 # A photo whose short side is under MIN_PHOTO_SIDE px is a thumbnail: a rendered easy star of
 # 10 radials was counted right from 150 px, lost at 90 px and gave an empty crack map at 30-60
 # px, where "crack-free or blurred" would mislead. The analysis is meant for 300 px and up.
@@ -150,7 +172,8 @@ def analyze(
     50 mm x 50 mm squares are reported. ``tempered``: also report fragment statistics (default:
     when ``pixel_scale`` is given). ``max_side``: longest side of the working image [px]
     (default 1024; without it, a photo whose cracks are wide at that resolution is analysed
-    again at a lower one, see WIDE_PX). ``keep_debug`` keeps the working maps for
+    again at a lower one, see WIDE_PX). Without ``center``, a quiet photo in which no star was
+    found is analysed again with a lower crack threshold (see FAINT_FLOOR). ``keep_debug`` keeps the working maps for
     :func:`write_overlay`.
     """
     t0 = time.perf_counter()
@@ -167,23 +190,48 @@ def analyze(
             again = _analyze(image, max_side=side, **kw)
             if again.found and not again.warnings and _support(again, center) >= WIDE_SUPPORT:
                 m = again
+    if center is None and not m.found and _quiet(m):
+        again = _analyze(image, max_side=max_side, floor=FAINT_FLOOR, **kw)
+        if again.found and _radial_support(again) >= FAINT_SUPPORT:
+            again.warnings.append(
+                f"faint cracks on a quiet background: counted with the crack threshold lowered "
+                f"to a contrast of {100 * FAINT_FLOOR:g}% (no star was found at the usual "
+                "one); check the overlay"
+            )
+            m = again
     m._crack_map = None
     return _done(m, t0)
 
 
-def _support(m: Measurement, center) -> float:
-    """The share of the crack pieces pointing at the centre: the found centre's support, or
-    for a given centre, measured on the crack map."""
+def _quiet(m: Measurement) -> bool:
+    """Whether the photo's crack map (ridge strength) is quiet: its 90th percentile under
+    FAINT_QUIET times FAINT_FLOOR (see FAINT_FLOOR)."""
+    cm = m._crack_map
+    if cm is None:
+        return False
+    return float(np.percentile(cm.ridge[::2, ::2], 90)) <= FAINT_QUIET * FAINT_FLOOR
+
+
+def _radial_support(m: Measurement) -> float:
+    """The share of the crack pieces of ``m``'s crack map that point at its centre (rings,
+    which may also support a found centre, left out)."""
     from ._center import support_at
 
-    if center is None:
-        return m.center_support or 0.0
     s = m.working_scale
     return support_at(m._crack_map.skeleton, m._crack_map.ux, m._crack_map.uy,
                       (m.center_xy[0] * s, m.center_xy[1] * s))
 
 
-def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug) -> Measurement:
+def _support(m: Measurement, center) -> float:
+    """The share of the crack pieces pointing at the centre: the found centre's support, or
+    for a given centre, measured on the crack map."""
+    if center is None:
+        return m.center_support or 0.0
+    return _radial_support(m)
+
+
+def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug,
+             floor: float | None = None) -> Measurement:
     """:func:`analyze` at one working resolution (``max_side``, default MAX_SIDE)."""
     from ._cracks import MAX_SIDE, crack_map, working_gray
     from ._center import find_center
@@ -214,7 +262,7 @@ def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug
     if float(gray.max() - gray.min()) < 2.0 / 255.0:
         m.reason = "the photo is uniform (no contrast at all): nothing to measure"
         return _done(m, t0)
-    cm = crack_map(work, scale=scale)
+    cm = crack_map(work, scale=scale) if floor is None else crack_map(work, scale=scale, floor=floor)
     m._crack_map = cm
     if keep_debug:
         m.debug = {"crack_map": cm}

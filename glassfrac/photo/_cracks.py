@@ -154,17 +154,21 @@ def crack_map(
     min_size: int | None = None,
     scale: float = 1.0,
     polarity: str = "auto",
+    floor: float = HIGH_FLOOR,
 ) -> CrackMap:
     """Crack map of a working-resolution gray image (float32 in [0, 1]).
 
     ``sigmas`` are the ridge scales [px]; ``high`` and ``low`` the hysteresis thresholds on the
-    ridge strength (Weber contrast: 0.1 is a crack 10 % lighter or darker than the light
-    around it; default from the noise of the photo, at least 0.04 and 0.015 but for thin
-    lines far above the noise, see HIGH_FLOOR); ``min_size`` [px] drops crack blobs smaller than this (default 0.6 % of the
-    image diagonal); ``scale`` is recorded (working px per photo px); ``polarity`` is
-    ``"auto"`` (one polarity when the photo's strongest ridges are nearly all of one kind,
-    else both), ``"both"``, ``"dark"`` or ``"light"`` (with one polarity, the strips of glass
-    between dense dark cracks are not mistaken for light cracks competing with them).
+    ridge strength (Weber contrast: 0.1 is a crack 10 % lighter or darker than the light around
+    it; default from the noise of the photo, at least ``floor`` and 0.375 ``floor``, i.e. 0.04
+    and 0.015, but for thin lines far above the noise, see HIGH_FLOOR); ``floor`` [Weber
+    contrast] is that floor (lowered for faint cracks on a quiet background:
+    glassfrac.photo._analyze.FAINT_FLOOR); ``min_size`` [px] drops crack blobs smaller than
+    this (default 0.6 % of the image diagonal); ``scale`` is recorded (working px per photo
+    px); ``polarity`` is ``"auto"`` (one polarity when the photo's strongest ridges are nearly
+    all of one kind, else both), ``"both"``, ``"dark"`` or ``"light"`` (with one polarity, the
+    strips of glass between dense dark cracks are not mistaken for light cracks competing with
+    them).
     ``ridge_fine`` of the result is the ridge over the scales up to FINE_MAX only: where two
     cracks run a few pixels apart, the coarsest scale sees one broad ridge over both, the fine
     ones a crest on each (the radial count reads it).
@@ -177,7 +181,7 @@ def crack_map(
     norm, noise = _normalise(gray)
     auto_high, auto_low = high is None, low is None
     if high is None:
-        high = max(HIGH_FLOOR, 1.5 * noise)
+        high = max(floor, 1.5 * noise)
     best = np.zeros(gray.shape, np.float32)
     pol = np.zeros(gray.shape, np.int8)
     ux = np.zeros(gray.shape, np.float32)
@@ -207,11 +211,11 @@ def crack_map(
         bright = s2 * (-l2 - np.abs(l1)) * _two_sided(smooth, grid, -d2s * sphi, d2s * cphi, +1)
         dark = s2 * (l1 - np.abs(l2)) * _two_sided(smooth, grid, d2s * cphi, d2s * sphi, -1)
         raw.append((s, bright.astype(np.float32), dark.astype(np.float32), phi))
-    low_floor = LOW_FLOOR
-    if auto_high and high <= HIGH_FLOOR:
+    low_floor = LOW_FLOOR * floor / HIGH_FLOOR
+    if auto_high and high <= floor:
         peaks = [float(np.percentile(np.maximum(b, d)[::2, ::2], 99.9)) for _, b, d, _ in raw]
         if peaks[0] >= SHARP_NOISE * noise and peaks[0] >= 0.5 * max(peaks):
-            high = max(1.5 * noise, HIGH_MIN, min(HIGH_FLOOR, HIGH_REL * max(peaks)))
+            high = max(1.5 * noise, min(HIGH_MIN, floor), min(floor, HIGH_REL * max(peaks)))
             low_floor = LOW_FLOOR * high / HIGH_FLOOR
     if auto_low:
         low = min(0.5 * high, max(low_floor, 0.6 * noise))
