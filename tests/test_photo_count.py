@@ -196,13 +196,11 @@ def test_interval_holds_the_count_on_either_side_of_a_fork():
     assert counts.interval == (10, 11)
 
 
-def test_interval_holds_the_counts_at_a_lower_and_a_higher_crest_floor(monkeypatch):
-    """Eight clear radials and four faint ones whose crests stand just above what a crest must
-    reach (CREST_HEIGHT times the floor): the count holds all twelve, but at a floor FLOOR_SPAN
-    times higher the faint ones drop, so the count hangs on the floor and the interval says
-    so. Without the span it would not."""
-    import glassfrac.photo._count as count_mod
-
+def _twelve_radials(strong_every: int, gain: float, faint_at: float):
+    """Twelve straight radials of a 500 px image around (250, 250) as a ridge map: every
+    ``strong_every``-th one drawn ``gain`` times stronger than the others (or, with a negative
+    ``strong_every``, all but those), and the floor set so that the faint crests stand at
+    ``faint_at`` floors. Returns count_cracks' arguments and keywords."""
     size, c = 500, (250.0, 250.0)
     angles = np.linspace(0, 2 * np.pi, 12, endpoint=False) + 0.05
     strong = np.zeros((size, size), np.float32)
@@ -211,16 +209,27 @@ def test_interval_holds_the_counts_at_a_lower_and_a_higher_crest_floor(monkeypat
     for i, a in enumerate(angles):
         p0 = (int(round(c[0] + 20 * np.cos(a))), int(round(c[1] + 20 * np.sin(a))))
         p1 = (int(round(c[0] + 240 * np.cos(a))), int(round(c[1] + 240 * np.sin(a))))
-        cv2.line(faint if i % 3 == 0 else strong, p0, p1, 1.0, 1, cv2.LINE_AA)
+        is_strong = (i % abs(strong_every) == 0) == (strong_every > 0)
+        cv2.line(strong if is_strong else faint, p0, p1, 1.0, 1, cv2.LINE_AA)
         cv2.line(skel, p0, p1, 1, 1)
-    line_peak = float(cv2.GaussianBlur(strong, (0, 0), 1.0).max())
-    ridge = cv2.GaussianBlur(3.5 * strong + faint, (0, 0), 1.0)
-    floor = line_peak / 0.85  # the faint crests at 0.85 floor, the clear ones at 3 floors
+    line_peak = float(cv2.GaussianBlur(faint, (0, 0), 1.0).max())
+    ridge = cv2.GaussianBlur(gain * strong + faint, (0, 0), 1.0)
     yy, xx = np.mgrid[0:size, 0:size].astype(np.float32)
     d = np.hypot(xx - c[0], yy - c[1]) + 1e-6
     ux, uy = (xx - c[0]) / d, (yy - c[1]) / d
-    args = (skel.astype(bool), ux, uy, c)
-    kw = dict(crushed_radius=30.0, ridge=ridge, ridge_floor=floor, lobes=False)
+    kw = dict(crushed_radius=30.0, ridge=ridge, ridge_floor=line_peak / faint_at, lobes=False)
+    return (skel.astype(bool), ux, uy, c), kw
+
+
+def test_interval_holds_the_counts_at_a_lower_and_a_higher_crest_floor(monkeypatch):
+    """Eight clear radials and four faint ones whose crests stand just above what a crest must
+    reach (CREST_HEIGHT times the floor): the count holds all twelve, but at a floor FLOOR_SPAN
+    times higher the faint ones drop, so the count hangs on the floor and the interval says
+    so. Without the span it would not."""
+    import glassfrac.photo._count as count_mod
+
+    # the faint crests at 0.85 floor, the clear ones at 3 floors
+    args, kw = _twelve_radials(-3, 3.5, 0.85)
     counts = count_mod.count_cracks(*args, **kw)
     assert counts.n_radial == 12
     assert counts.interval[0] <= 8 and counts.interval[1] >= 12
@@ -257,3 +266,19 @@ def test_crushed_glass_fading_outwards_is_not_a_ring():
     mask = _arcs((600, 640), c, felt + [(90, 0.7)], seed=3)
     radii = _rings(mask, *c, r_crushed=15.0, r_far=600.0)
     assert len(radii) == 1 and abs(radii[0] - 90) <= 3
+
+
+def test_interval_holds_the_count_without_the_bar_set_by_strong_lines(monkeypatch):
+    """Four strong radials (or text edges) and eight faint cracks whose crests stand above the
+    floor but under a quarter of the strong ones: the relative bar PEAK_REL drops the faint
+    cracks, so the count is 4, and the interval must reach the 12 counted without that bar.
+    Without PEAK_REL_SPAN it would not."""
+    import glassfrac.photo._count as count_mod
+
+    # the faint crests at 1.5 floors, the strong ones at 15
+    args, kw = _twelve_radials(3, 10.0, 1.5)
+    counts = count_mod.count_cracks(*args, **kw)
+    assert counts.n_radial == 4
+    assert counts.interval[0] <= 4 and counts.interval[1] >= 12
+    monkeypatch.setattr(count_mod, "PEAK_REL_SPAN", ())
+    assert count_mod.count_cracks(*args, **kw).interval[1] < 12

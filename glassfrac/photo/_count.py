@@ -22,8 +22,9 @@ do not), and each track's crests are counted on every circle. The count is the t
 longest stretch of circles where it does not change, and it is reported with that circle's
 radius: forks and cracks that touch change it from circle to circle, and where it holds it
 is least in doubt. The interval comes from stricter and looser track lengths, from the
-other counts that hold for a while in the middle of the annulus and from the counts at a lower
-and a higher crest floor. The crossing profile n(r)
+other counts that hold for a while in the middle of the annulus, from the counts at a lower
+and a higher crest floor and from the count without the bar relative to the strong crests.
+The crossing profile n(r)
 counts crossings on circles further out (scaled up from the part of each circle inside the
 photo); rings are radii where ring-direction pixels cover a
 good part of a turn, read with a tolerance that grows with the radius (oblique views), and
@@ -107,6 +108,16 @@ HELD_SHARE = 0.1
 # (0.73) and with 0.47 of those within it (0.32). Given the true centre (80 per level): hard
 # 0.75 (0.67), extreme 0.63 (0.58).
 FLOOR_SPAN = (0.7, 1.4)
+# And the count with the relative bar PEAK_REL at these values instead (0: no bar): where a
+# few strong lines on the counting circles (text, a box, one lit crack) set the bar, faint
+# cracks fall under it and the count hangs on that bar. Given a smooth photo's true centre,
+# hard_962037 (12 faint cracks, a date stamp across the circles) was counted 3 with the
+# interval (3, 3) and no warning. On 150 dev photos per level (seeds 962000-962149, true
+# centre) no count changed; the interval held the truth on 0.655 of the extreme counts (0.599
+# before) and 0.933 of the medium ones (0.927), and the counts with no warning were within
+# max(1, 15 %) on 0.81 of the hard ones (0.78) and 0.29 of the extreme ones (0.20); easy
+# ones unchanged. With the centre found, only the medium interval moved (0.939 -> 0.946).
+PEAK_REL_SPAN = (0.0,)
 # The counting annulus is brought in until its outer circle lies at least FIT_INSIDE inside the
 # photo. Faint cracks start late in the crack map, so the crushed zone came out 2-3 times too
 # wide on many extreme photos and the annulus left the photo ("counting circles outside": 13
@@ -261,9 +272,10 @@ def count_cracks(
     link_rows = LINK_PX * n_theta / (2 * math.pi * max(0.5 * (r_in + r_out), 1.0))
     with_crests = ridge is not None and ridge_floor is not None
 
-    def crest_band(floor):
+    def crest_band(floor, peak_rel=PEAK_REL):
         """The crests of the annulus at ``floor`` and their band, closed along the radius."""
-        b, c = _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor, lobes=lobes)
+        b, c = _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor, lobes=lobes,
+                          peak_rel=peak_rel)
         return cv2.morphologyEx(b, cv2.MORPH_CLOSE, closer), c
 
     if with_crests:
@@ -289,10 +301,14 @@ def count_cracks(
     # as likely.
     held = _held_counts(totals) + [tracks]
     if with_crests and n_skel >= 2:
-        # And the counts at a crest floor FLOOR_SPAN times lower and higher: where faint
-        # cracks and clutter crests stand near the floor, the count hangs on it.
+        # And the counts at a crest floor FLOOR_SPAN times lower and higher (where faint
+        # cracks and clutter crests stand near the floor, the count hangs on it), and with the
+        # relative bar PEAK_REL_SPAN.
         for f in FLOOR_SPAN:
             b, c = crest_band(f * ridge_floor)
+            held.append(_tracks(b, 0.5, LINK_GAP, link_rows, crests=c)[0])
+        for pr in PEAK_REL_SPAN:
+            b, c = crest_band(ridge_floor, pr)
             held.append(_tracks(b, 0.5, LINK_GAP, link_rows, crests=c)[0])
     n_lo, n_hi = min(n_lo, min(held)), max(n_hi, max(held))
     scale_up = 1.0 / max(valid, 1e-6)
@@ -393,8 +409,8 @@ def _radial_opening(pol: np.ndarray, length: int = 5, max_slope: int = 2) -> np.
     return best
 
 
-def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor, *, lobes: bool = True
-               ) -> tuple[np.ndarray, np.ndarray]:
+def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor, *, lobes: bool = True,
+               peak_rel: float = PEAK_REL) -> tuple[np.ndarray, np.ndarray]:
     """Where the ridge crests cross each circle of the annulus: (n_theta, radius) masks of
     the peaks of the ridge strength along each circle, sampled bilinearly (a thin crack that
     the rounded samples of a skeleton step over still raises the profile) after the slanted
@@ -425,7 +441,7 @@ def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor, *, lobes: bool 
         hts = pr["peak_heights"]
         strong = hts >= 2.0 * floor
         if strong.any():
-            keep = hts >= PEAK_REL * float(np.median(hts[strong]))
+            keep = hts >= peak_rel * float(np.median(hts[strong]))
             if lobes:
                 # A filter's side lobe: a weak crest beside a much stronger one.
                 near = np.abs(pk[:, None] - pk[None, :]) <= LOBE_PX * rows_per_px
