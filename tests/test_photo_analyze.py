@@ -400,3 +400,19 @@ def test_the_lower_floor_makes_no_star_of_text_and_boxes(seed):
     m = analyze(img)
     assert not m.found
     assert m.reason and m.n_radial is None
+
+
+def test_a_second_crack_map_from_reused_responses_is_the_same_map():
+    # The second look at a quiet photo thresholds the first look's filter responses again.
+    from glassfrac.photo._cracks import crack_map, working_gray
+    from glassfrac.photo._load import to_gray
+
+    img, _ = render_photo(handmade_star(1, n_radial=12, n_rings=1), seed=1, level="easy",
+                          size=(240, 320), overrides={**_QUIET, "contrast": (0.09, 0.12)})
+    gray, scale = working_gray(to_gray(img))
+    first = crack_map(gray, scale=scale)
+    fresh = crack_map(gray, scale=scale, floor=0.02)
+    reused = crack_map(gray, scale=scale, floor=0.02, responses=first.responses)
+    assert fresh.threshold == reused.threshold and fresh.threshold[0] < first.threshold[0]
+    for name in ("ridge", "mask", "skeleton", "crests", "texture", "polarity"):
+        np.testing.assert_array_equal(getattr(fresh, name), getattr(reused, name), err_msg=name)

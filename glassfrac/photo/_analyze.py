@@ -76,7 +76,9 @@ MIN_WIDE_SIDE = 160
 # star photos) it gained 5 counts within max(1, 15 %), lost none, and made no false star.
 # Lowering HIGH_FLOOR itself to 0.02 instead cost easy photos exact counts (0.967 -> 0.933)
 # and medium ones 0.933 -> 0.900 within max(1, 15 %): cracks far above the floor gain
-# nothing from it, and clutter enters.
+# nothing from it, and clutter enters. The second look thresholds the first one's filter
+# responses again: a quiet 2 MP photo with no star takes 0.75 s instead of 0.48 s (median of
+# 5, this 2-core machine; 0.89 s computing them anew); found stars never take it.
 FAINT_FLOOR = 0.02
 FAINT_QUIET = 0.15
 FAINT_SUPPORT = 0.3
@@ -191,7 +193,9 @@ def analyze(
             if again.found and not again.warnings and _support(again, center) >= WIDE_SUPPORT:
                 m = again
     if center is None and not m.found and _quiet(m):
-        again = _analyze(image, max_side=max_side, floor=FAINT_FLOOR, **kw)
+        # The filter responses of the first look are reused (the crack map's costly part).
+        again = _analyze(image, max_side=max_side, floor=FAINT_FLOOR,
+                         responses=m._crack_map.responses, **kw)
         if again.found and _radial_support(again) >= FAINT_SUPPORT:
             again.warnings.append(
                 f"faint cracks on a quiet background: counted with the crack threshold lowered "
@@ -200,6 +204,8 @@ def analyze(
             )
             m = again
     m._crack_map = None
+    if keep_debug and m.debug and m.debug.get("crack_map") is not None:
+        m.debug["crack_map"].responses = None  # tens of MB the overlay does not need
     return _done(m, t0)
 
 
@@ -231,9 +237,9 @@ def _support(m: Measurement, center) -> float:
 
 
 def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug,
-             floor: float | None = None) -> Measurement:
+             floor: float | None = None, responses=None) -> Measurement:
     """:func:`analyze` at one working resolution (``max_side``, default MAX_SIDE)."""
-    from ._cracks import MAX_SIDE, crack_map, working_gray
+    from ._cracks import HIGH_FLOOR, MAX_SIDE, crack_map, working_gray
     from ._center import find_center
     from ._count import count_cracks
 
@@ -262,7 +268,8 @@ def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug
     if float(gray.max() - gray.min()) < 2.0 / 255.0:
         m.reason = "the photo is uniform (no contrast at all): nothing to measure"
         return _done(m, t0)
-    cm = crack_map(work, scale=scale) if floor is None else crack_map(work, scale=scale, floor=floor)
+    cm = crack_map(work, scale=scale, floor=HIGH_FLOOR if floor is None else floor,
+                   responses=responses)
     m._crack_map = cm
     if keep_debug:
         m.debug = {"crack_map": cm}

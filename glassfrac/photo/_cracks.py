@@ -71,7 +71,8 @@ class CrackMap:
     the smoothed total curvature at the finest scale, in units of the high threshold;
     ``polarity_mode`` the polarities kept: ``"light"`` or ``"dark"`` (one dominates, see
     :func:`crack_map`) or ``"both"``; ``crests`` the ridge's crest pixels (maxima across
-    the crack) above the low threshold, also where the mask has none (faint cracks).
+    the crack) above the low threshold, also where the mask has none (faint cracks);
+    ``responses`` the filter responses the map was thresholded from (see :class:`Responses`).
     """
 
     gray: np.ndarray
@@ -87,6 +88,7 @@ class CrackMap:
     ridge_fine: np.ndarray | None = None
     polarity_mode: str = "both"
     crests: np.ndarray | None = None
+    responses: Responses | None = dataclasses.field(default=None, repr=False, compare=False)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -155,6 +157,7 @@ def crack_map(
     scale: float = 1.0,
     polarity: str = "auto",
     floor: float = HIGH_FLOOR,
+    responses: Responses | None = None,
 ) -> CrackMap:
     """Crack map of a working-resolution gray image (float32 in [0, 1]).
 
@@ -163,7 +166,8 @@ def crack_map(
     it; default from the noise of the photo, at least ``floor`` and 0.375 ``floor``, i.e. 0.04
     and 0.015, but for thin lines far above the noise, see HIGH_FLOOR); ``floor`` [Weber
     contrast] is that floor (lowered for faint cracks on a quiet background:
-    glassfrac.photo._analyze.FAINT_FLOOR); ``min_size`` [px] drops crack blobs smaller than
+    glassfrac.photo._analyze.FAINT_FLOOR); ``responses`` reuses the filter responses of an
+    earlier map of the same image (``CrackMap.responses``); ``min_size`` [px] drops crack blobs smaller than
     this (default 0.6 % of the image diagonal); ``scale`` is recorded (working px per photo
     px); ``polarity`` is ``"auto"`` (one polarity when the photo's strongest ridges are nearly
     all of one kind, else both), ``"both"``, ``"dark"`` or ``"light"`` (with one polarity, the
@@ -174,11 +178,12 @@ def crack_map(
     ones a crest on each (the radial count reads it).
     """
     import cv2
-    from skimage.feature import hessian_matrix, hessian_matrix_eigvals
     from skimage.filters import apply_hysteresis_threshold
     from skimage.morphology import skeletonize
 
-    norm, noise = _normalise(gray)
+    if responses is None or responses.shape != gray.shape or responses.sigmas != tuple(sigmas):
+        responses = _responses(gray, tuple(sigmas))
+    noise, raw = responses.noise, responses.raw
     auto_high, auto_low = high is None, low is None
     if high is None:
         high = max(floor, 1.5 * noise)
@@ -186,31 +191,7 @@ def crack_map(
     pol = np.zeros(gray.shape, np.int8)
     ux = np.zeros(gray.shape, np.float32)
     uy = np.zeros(gray.shape, np.float32)
-    texture = None
     fine = None
-    raw = []
-    grid = np.mgrid[0:gray.shape[0], 0:gray.shape[1]].astype(np.float32)
-    for s in sigmas:
-        hrr, hrc, hcc = hessian_matrix(norm, s, mode="reflect", order="rc", use_gaussian_derivatives=False)
-        l1, l2 = hessian_matrix_eigvals([hrr, hrc, hcc])  # l1 >= l2
-        if texture is None:
-            energy = (s * s * (np.abs(l1) + np.abs(l2))).astype(np.float32)
-            texture = cv2.GaussianBlur(energy, (0, 0), 3.0 * s)
-        smooth = cv2.GaussianBlur(norm, (0, 0), TWO_SIDED_SMOOTH * s)
-        s2 = s * s
-        phi = 0.5 * np.arctan2(2.0 * hrc, hrr - hcc)  # eigenvector of l1 in (row, col)
-        # A step edge curves as much as a ridge beside it; what tells them apart is the two
-        # sides: a light ridge is lighter than both, a step only than one. Each response is
-        # scaled by how evenly its two sides (2 sigma across the line) fall off, which also
-        # keeps ridges on a smooth ramp of light (the crushed zone's halo) and ridges crowded
-        # by a neighbour (near the impact), where subtracting the gradient would drop them.
-        cphi = np.cos(phi).astype(np.float32)
-        sphi = np.sin(phi).astype(np.float32)
-        d2s = np.float32(2.0 * s)
-        # Normal of a light ridge: phi + 90 deg, i.e. (row, col) = (-sin, cos); of a dark one: phi.
-        bright = s2 * (-l2 - np.abs(l1)) * _two_sided(smooth, grid, -d2s * sphi, d2s * cphi, +1)
-        dark = s2 * (l1 - np.abs(l2)) * _two_sided(smooth, grid, d2s * cphi, d2s * sphi, -1)
-        raw.append((s, bright.astype(np.float32), dark.astype(np.float32), phi))
     low_floor = LOW_FLOOR * floor / HIGH_FLOOR
     if auto_high and high <= floor:
         peaks = [float(np.percentile(np.maximum(b, d)[::2, ::2], 99.9)) for _, b, d, _ in raw]
@@ -219,7 +200,7 @@ def crack_map(
             low_floor = LOW_FLOOR * high / HIGH_FLOOR
     if auto_low:
         low = min(0.5 * high, max(low_floor, 0.6 * noise))
-    texture = texture / np.float32(high)
+    texture = responses.texture / np.float32(high)
     if polarity == "auto":
         polarity = _dominant_polarity(raw[0][1], raw[0][2], high)
     if polarity not in ("both", "dark", "light"):
@@ -283,7 +264,54 @@ def crack_map(
     skeleton = skeletonize(crest.astype(bool) & mask)
     pol = np.where(mask, pol, 0).astype(np.int8)
     return CrackMap(gray, ridge, mask, skeleton, ux, uy, pol, texture, scale, (high, low), fine,
-                    polarity, faint)
+                    polarity, faint, responses)
+
+
+@dataclasses.dataclass(frozen=True)
+class Responses:
+    """The filter responses a crack map is thresholded from (the costly part of
+    :func:`crack_map`; kept so that a second map at another threshold floor can reuse them):
+    the ``noise`` sigma of the Weber-contrast image, the light and dark ridge responses per
+    scale (``raw``: (sigma, bright, dark, phi) tuples) and the unscaled ``texture``."""
+
+    shape: tuple[int, int]
+    sigmas: tuple[float, ...]
+    noise: float
+    raw: list
+    texture: np.ndarray
+
+
+def _responses(gray: np.ndarray, sigmas: tuple[float, ...]) -> Responses:
+    """The ridge responses of both polarities at each scale of ``sigmas`` (see crack_map)."""
+    import cv2
+    from skimage.feature import hessian_matrix, hessian_matrix_eigvals
+
+    norm, noise = _normalise(gray)
+    texture = None
+    raw = []
+    grid = np.mgrid[0:gray.shape[0], 0:gray.shape[1]].astype(np.float32)
+    for s in sigmas:
+        hrr, hrc, hcc = hessian_matrix(norm, s, mode="reflect", order="rc", use_gaussian_derivatives=False)
+        l1, l2 = hessian_matrix_eigvals([hrr, hrc, hcc])  # l1 >= l2
+        if texture is None:
+            energy = (s * s * (np.abs(l1) + np.abs(l2))).astype(np.float32)
+            texture = cv2.GaussianBlur(energy, (0, 0), 3.0 * s)
+        smooth = cv2.GaussianBlur(norm, (0, 0), TWO_SIDED_SMOOTH * s)
+        s2 = s * s
+        phi = 0.5 * np.arctan2(2.0 * hrc, hrr - hcc)  # eigenvector of l1 in (row, col)
+        # A step edge curves as much as a ridge beside it; what tells them apart is the two
+        # sides: a light ridge is lighter than both, a step only than one. Each response is
+        # scaled by how evenly its two sides (2 sigma across the line) fall off, which also
+        # keeps ridges on a smooth ramp of light (the crushed zone's halo) and ridges crowded
+        # by a neighbour (near the impact), where subtracting the gradient would drop them.
+        cphi = np.cos(phi).astype(np.float32)
+        sphi = np.sin(phi).astype(np.float32)
+        d2s = np.float32(2.0 * s)
+        # Normal of a light ridge: phi + 90 deg, i.e. (row, col) = (-sin, cos); of a dark one: phi.
+        bright = s2 * (-l2 - np.abs(l1)) * _two_sided(smooth, grid, -d2s * sphi, d2s * cphi, +1)
+        dark = s2 * (l1 - np.abs(l2)) * _two_sided(smooth, grid, d2s * cphi, d2s * sphi, -1)
+        raw.append((s, bright.astype(np.float32), dark.astype(np.float32), phi))
+    return Responses(gray.shape, tuple(sigmas), noise, raw, texture)
 
 
 def _dominant_polarity(bright: np.ndarray, dark: np.ndarray, high: float) -> str:
