@@ -175,8 +175,8 @@ def analyze(
     when ``pixel_scale`` is given). ``max_side``: longest side of the working image [px]
     (default 1024; without it, a photo whose cracks are wide at that resolution is analysed
     again at a lower one, see WIDE_PX). Without ``center``, a quiet photo in which no star was
-    found is analysed again with a lower crack threshold (see FAINT_FLOOR). ``keep_debug`` keeps the working maps for
-    :func:`write_overlay`.
+    found is analysed again with a lower crack threshold (see FAINT_FLOOR). ``keep_debug``
+    keeps the working maps for :func:`write_overlay`.
     """
     t0 = time.perf_counter()
     if isinstance(image, (str, Path)):

@@ -167,12 +167,12 @@ def crack_map(
     and 0.015, but for thin lines far above the noise, see HIGH_FLOOR); ``floor`` [Weber
     contrast] is that floor (lowered for faint cracks on a quiet background:
     glassfrac.photo._analyze.FAINT_FLOOR); ``responses`` reuses the filter responses of an
-    earlier map of the same image (``CrackMap.responses``); ``min_size`` [px] drops crack blobs smaller than
-    this (default 0.6 % of the image diagonal); ``scale`` is recorded (working px per photo
-    px); ``polarity`` is ``"auto"`` (one polarity when the photo's strongest ridges are nearly
-    all of one kind, else both), ``"both"``, ``"dark"`` or ``"light"`` (with one polarity, the
-    strips of glass between dense dark cracks are not mistaken for light cracks competing with
-    them).
+    earlier map of the same image (``CrackMap.responses``); ``min_size`` [px] drops crack blobs
+    smaller than this (default 0.6 % of the image diagonal); ``scale`` is recorded (working px
+    per photo px); ``polarity`` is ``"auto"`` (one polarity when the photo's strongest ridges
+    are nearly all of one kind, else both), ``"both"``, ``"dark"`` or ``"light"`` (with one
+    polarity, the strips of glass between dense dark cracks are not mistaken for light cracks
+    competing with them).
     ``ridge_fine`` of the result is the ridge over the scales up to FINE_MAX only: where two
     cracks run a few pixels apart, the coarsest scale sees one broad ridge over both, the fine
     ones a crest on each (the radial count reads it).
