@@ -65,7 +65,11 @@ SEED0 = 7_450_000
 # measured on the same held-out seeds. The second look at quiet photos with a lower crack
 # threshold (glassfrac.photo._analyze.FAINT_FLOOR, session 14) was chosen on the same dev set
 # and then run on sets A, B and C: 5 counts within max(1, 15 %) gained (1, 2 and 2), none
-# lost, the same false stars. Seeds 930000-930029 were the dev set of rework 4
+# lost, the same false stars. The count along the cracks' paths
+# (glassfrac.photo._count.PATH_FAR, session 15) was chosen on dev seeds 962000-962059, checked
+# on 962060-962119 and then run once on sets A, B and C: within max(1, 15 %) on hard 29/26/27
+# -> 30/26/29 photos of 80, on the hardest 6/5/7 -> 7/8/4, medium 76/75/75 -> 76/75/77, easy
+# unchanged. Seeds 930000-930029 were the dev set of rework 4
 # (ridge-crest counting); 920000-920029 were used in rework 3 (dev set), 900000-900039 while
 # reworking the counting (rework 2); earlier development used 0-99, 1000-1099 and 5000-5099.
 # Bin edges of the visibility report (see main).

@@ -1,11 +1,12 @@
 """Pieces of the radial count: the slanted radial opening, tracks joined across a gap, the
 single-polarity crack map, the fine-scale ridge, the crushed zone's edge, the count's
-interval and the rings."""
+interval, the rings and the count along the cracks' paths."""
 
 from __future__ import annotations
 
 import cv2
 import numpy as np
+import pytest
 
 from glassfrac.photo._count import _radial_opening, _rings, _tracks
 from glassfrac.photo._cracks import crack_map
@@ -272,13 +273,63 @@ def test_interval_holds_the_count_without_the_bar_set_by_strong_lines(monkeypatc
     """Four strong radials (or text edges) and eight faint cracks whose crests stand above the
     floor but under a quarter of the strong ones: the relative bar PEAK_REL drops the faint
     cracks, so the count is 4, and the interval must reach the 12 counted without that bar.
-    Without PEAK_REL_SPAN it would not."""
+    Without PEAK_REL_SPAN it would not. The count along the cracks' paths has no such bar:
+    it finds the twelve, and is reported with a warning."""
     import glassfrac.photo._count as count_mod
 
     # the faint crests at 1.5 floors, the strong ones at 15
     args, kw = _twelve_radials(3, 10.0, 1.5)
-    counts = count_mod.count_cracks(*args, **kw)
+    counts = count_mod.count_cracks(*args, **kw, paths=False)
     assert counts.n_radial == 4
     assert counts.interval[0] <= 4 and counts.interval[1] >= 12
+    with_paths = count_mod.count_cracks(*args, **kw)
+    assert with_paths.n_radial == 12 and with_paths.interval[0] <= 4
+    assert any("path count is reported" in w for w in with_paths.warnings)
+    assert len(with_paths.crossing_points[0]) == 12
     monkeypatch.setattr(count_mod, "PEAK_REL_SPAN", ())
-    assert count_mod.count_cracks(*args, **kw).interval[1] < 12
+    assert count_mod.count_cracks(*args, **kw, paths=False).interval[1] < 12
+
+
+def _clutter_and_cracks(seed: int, cracks: int = 10):
+    """A polar ridge image (rows: angle, 1 px of arc; columns: radius) of short scattered
+    pieces of clutter at 2.5 floors (a busy scene: gravel, grass, letters), with noise, and the
+    same with ``cracks`` broken faint cracks at 1.5 floors running across it."""
+    rng = np.random.default_rng(seed)
+    n_theta, width = 600, 50
+    clutter = np.zeros((n_theta, width), np.float32)
+    for _ in range(300):
+        r, c, n = rng.integers(0, n_theta), rng.integers(0, width), rng.integers(2, 7)
+        slope = rng.uniform(-1.5, 1.5)
+        for j in range(n):
+            clutter[int(r + slope * j) % n_theta, min(width - 1, c + j)] = 2.5
+    clutter += np.abs(rng.normal(0, 0.3, clutter.shape)).astype(np.float32)
+    both = clutter.copy()
+    rows = np.sort(rng.choice(np.arange(0, n_theta, 25), cracks, replace=False))
+    rows = rows + rng.integers(0, 5, cracks)
+    cols = np.arange(width)
+    for r in rows:
+        rr = (r + rng.uniform(-0.15, 0.15) * cols).round().astype(int) % n_theta
+        keep = rng.random(width) > 0.2  # a broken line
+        both[rr[keep], cols[keep]] = np.maximum(both[rr[keep], cols[keep]], 1.5)
+    return clutter, both, rows
+
+
+@pytest.mark.parametrize("seed", [0, 4])
+def test_path_count_follows_faint_cracks_through_clutter(seed):
+    """Ten faint broken cracks across a busy scene: the crests of single circles multiply
+    (the clutter's pieces chain into tracks), the sums along paths count the ten, and the
+    clutter alone gives at most two."""
+    from glassfrac.photo._count import _path_count, _peak_band
+
+    clutter, both, rows = _clutter_and_cracks(seed)
+    n_theta, width = both.shape
+    n, found = _path_count(both, 1.0, width // 2, 1.0)
+    assert n == 10
+    d = np.abs((found[:, None] - rows[None, :] + n_theta / 2) % n_theta - n_theta / 2)
+    assert (d.min(axis=1) <= 4).sum() >= 9  # at the cracks (which run +-4 rows off their row)
+    assert _path_count(clutter, 1.0, width // 2, 1.0)[0] <= 2
+    band, crests = _peak_band(None, (0.0, 0.0), width - 1, n_theta, 0, width - 1, 1.0, pol=both)
+    band = cv2.morphologyEx(band, cv2.MORPH_CLOSE, np.ones((1, 7), np.uint8))
+    assert _tracks(band, 0.5, 0.4, 4.0, crests=crests)[0] > 15
+    # the same answer every time (the null's random turns are seeded)
+    assert _path_count(both, 1.0, width // 2, 1.0)[0] == n

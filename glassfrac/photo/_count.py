@@ -24,6 +24,10 @@ radius: forks and cracks that touch change it from circle to circle, and where i
 is least in doubt. The interval comes from stricter and looser track lengths, from the
 other counts that hold for a while in the middle of the annulus, from the counts at a lower
 and a higher crest floor and from the count without the bar relative to the strong crests.
+A second count sums the ridge along the best path of each crack through the annulus (a
+dynamic programme over the polar ridge) against what the clutter around gives when each
+circle is turned at random: where the crests multiply (a busy scene) or break up (faint
+cracks) and the two counts differ much, that path count is the one reported.
 The crossing profile n(r)
 counts crossings on circles further out (scaled up from the part of each circle inside the
 photo); rings are radii where ring-direction pixels cover a
@@ -118,6 +122,33 @@ FLOOR_SPAN = (0.7, 1.4)
 # max(1, 15 %) on 0.81 of the hard ones (0.78) and 0.29 of the extreme ones (0.20); easy
 # ones unchanged. With the centre found, only the medium interval moved (0.939 -> 0.946).
 PEAK_REL_SPAN = (0.0,)
+# The path count (see _path_count): each sample's ridge in crest floors, capped at PATH_CAP,
+# less one, summed along the best path through the annulus that turns by a row for PATH_TURN;
+# the null turns each circle at random by up to PATH_NULL [px of arc] (PATH_DRAWS times); a
+# crack is a crest of the excess over the null of at least PATH_MIN floors a circle, standing
+# PATH_PROM of that above its neighbours. Where it and the crest count differ by more than
+# max(PATH_FAR[0], PATH_FAR[1] x the path count), the path count is reported (the interval
+# holds both). On the dev photos (seeds 962000-962059, true centre) the crest count alone was
+# within max(1, 15 %) on 0.48 of the hard photos: it multiplies on busy scenes (gravel,
+# grass, text: 75 for 10) and breaks up on faint cracks. The path count alone reached about
+# 0.58 there but was exact less often on easy (0.88 against 0.97) and medium photos (0.58
+# against 0.67), and it misses cracks that crowd (a dense star over a busy scene). Together:
+# hard 0.483 -> 0.583, extreme 0.267 -> 0.317, easy (0.967 exact) and medium (0.667 exact,
+# 0.983 within) as before; on seeds 962060-962119, not used to choose, hard 0.367 -> 0.467,
+# extreme 0.250 -> 0.300, easy and medium unchanged; with the centre found (962000-962059)
+# hard 0.450 -> 0.483, extreme 0.067 -> 0.117, easy and medium as before. Tried and left: a
+# null that turns blocks of 8 circles together (keeping the clutter's short pieces whole):
+# hard 0.550, extreme 0.233 (true centre, the first 60); a second null made without the
+# cracks the first found: no count changed on 480 photos; the constants one at a time
+# (PATH_MIN 0.25-0.35, PATH_PROM 0.3-1, PATH_TURN 1-3, PATH_CAP 1.5-3, PATH_NULL 15-60,
+# PATH_FAR (1, 0.15)-(3, 0.35)): hard between 0.44 and 0.55 of 120, within the noise.
+PATH_CAP = 2.0
+PATH_TURN = 2.0
+PATH_NULL = 30.0
+PATH_DRAWS = 3
+PATH_MIN = 0.3
+PATH_PROM = 0.6
+PATH_FAR = (2, 0.25)
 # The counting annulus is brought in until its outer circle lies at least FIT_INSIDE inside the
 # photo. Faint cracks start late in the crack map, so the crushed zone came out 2-3 times too
 # wide on many extreme photos and the annulus left the photo ("counting circles outside": 13
@@ -194,13 +225,15 @@ def count_cracks(
     ridge: np.ndarray | None = None,
     ridge_floor: float | None = None,
     lobes: bool = True,
+    paths: bool = True,
 ) -> Counts:
     """Count cracks on circles around ``center`` (x, y) [working px]; ``crushed_radius`` [px]
     overrides the measured crushed zone. With ``ridge`` (the continuous ridge strength) and
     ``ridge_floor`` (its low hysteresis threshold, same units) the radial count reads the
     crests of the ridge along the circles instead of the skeleton; ``lobes`` drops weak
     crests beside much stronger ones as their side lobes (for a crack map of both
-    polarities)."""
+    polarities); ``paths`` also counts along the cracks' paths (see PATH_FAR; with the
+    ridge only)."""
     import cv2
 
     h, w = skeleton.shape
@@ -272,10 +305,12 @@ def count_cracks(
     link_rows = LINK_PX * n_theta / (2 * math.pi * max(0.5 * (r_in + r_out), 1.0))
     with_crests = ridge is not None and ridge_floor is not None
 
+    pol_ridge = _ridge_polar(ridge, center, r_out, n_theta) if with_crests else None
+
     def crest_band(floor, peak_rel=PEAK_REL):
         """The crests of the annulus at ``floor`` and their band, closed along the radius."""
         b, c = _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor, lobes=lobes,
-                          peak_rel=peak_rel)
+                          peak_rel=peak_rel, pol=pol_ridge)
         return cv2.morphologyEx(b, cv2.MORPH_CLOSE, closer), c
 
     if with_crests:
@@ -310,6 +345,21 @@ def count_cracks(
         for pr in PEAK_REL_SPAN:
             b, c = crest_band(ridge_floor, pr)
             held.append(_tracks(b, 0.5, LINK_GAP, link_rows, crests=c)[0])
+    if paths and with_crests and n_skel >= 2:
+        # The count along the cracks' paths: where the scene is busy or the cracks faint, the
+        # crests of single circles break up or multiply, but the ridge summed along a path
+        # still tells a crack (see PATH_FAR).
+        n_path, path_rows = _path_count(pol_ridge[:, lo_c:hi_c + 1], ridge_floor, col,
+                                        2 * math.pi * max(lo_c + col, 1) / n_theta)
+        held.append(n_path)
+        if abs(tracks - n_path) > max(PATH_FAR[0], PATH_FAR[1] * n_path):
+            warnings.append(
+                f"the crests of the counting circles give {tracks} cracks, their paths through "
+                f"the annulus {n_path}: the path count is reported (a busy scene or faint "
+                "cracks); check the overlay"
+            )
+            tracks = n_path
+            angles = 2 * math.pi * path_rows / n_theta
     n_lo, n_hi = min(n_lo, min(held)), max(n_hi, max(held))
     scale_up = 1.0 / max(valid, 1e-6)
     if valid < 0.97:
@@ -409,17 +459,11 @@ def _radial_opening(pol: np.ndarray, length: int = 5, max_slope: int = 2) -> np.
     return best
 
 
-def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor, *, lobes: bool = True,
-               peak_rel: float = PEAK_REL) -> tuple[np.ndarray, np.ndarray]:
-    """Where the ridge crests cross each circle of the annulus: (n_theta, radius) masks of
-    the peaks of the ridge strength along each circle, sampled bilinearly (a thin crack that
-    the rounded samples of a skeleton step over still raises the profile) after the slanted
-    radial opening of :func:`_radial_opening` (what runs outwards stays; rings and specks
-    drop). Two cracks count as two when their crests are apart, however close their masks,
-    which is where skeletons merge. Returns the band (the crests dilated by their drift, to
-    follow as tracks) and the crests themselves (to count)."""
+def _ridge_polar(ridge, center, r_out: float, n_theta: int) -> np.ndarray:
+    """The ridge strength on circles around ``center`` out to ``r_out`` (rows: ``n_theta``
+    angles, columns: radius [1 px]), sampled bilinearly and opened by the slanted radial
+    segments of :func:`_radial_opening`."""
     import cv2
-    from scipy.signal import find_peaks
 
     n_r = int(math.ceil(r_out)) + 1
     t = (2 * np.pi / n_theta) * np.arange(n_theta, dtype=np.float32)
@@ -428,7 +472,26 @@ def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor, *, lobes: bool 
     my = (np.float32(center[1]) + np.sin(t)[:, None] * r[None]).astype(np.float32)
     pol = cv2.remap(ridge.astype(np.float32), mx, my, cv2.INTER_LINEAR,
                     borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-    pol = _radial_opening(pol)
+    return _radial_opening(pol)
+
+
+def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor, *, lobes: bool = True,
+               peak_rel: float = PEAK_REL, pol: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Where the ridge crests cross each circle of the annulus: (n_theta, radius) masks of
+    the peaks of the ridge strength along each circle, sampled bilinearly (a thin crack that
+    the rounded samples of a skeleton step over still raises the profile) after the slanted
+    radial opening of :func:`_radial_opening` (what runs outwards stays; rings and specks
+    drop). Two cracks count as two when their crests are apart, however close their masks,
+    which is where skeletons merge. ``pol`` is that opened polar ridge when already made
+    (:func:`_ridge_polar`). Returns the band (the crests dilated by their drift, to follow as
+    tracks) and the crests themselves (to count)."""
+    import cv2
+    from scipy.signal import find_peaks
+
+    n_r = int(math.ceil(r_out)) + 1
+    if pol is None:
+        pol = _ridge_polar(ridge, center, r_out, n_theta)
     band = np.zeros((n_theta, hi_c - lo_c + 1), np.uint8)
     pad = n_theta // 8
     for j, c in enumerate(range(lo_c, hi_c + 1)):
@@ -454,6 +517,54 @@ def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor, *, lobes: bool 
     # centre a pixel off) and stay one track.
     k = max(1, int(round(CREST_DRIFT * n_theta / (2 * math.pi * max(lo_c, 1)))))
     return cv2.dilate(band, np.ones((2 * k + 1, 1), np.uint8)), band.astype(bool)
+
+
+def _best_paths(s: np.ndarray, turn: float) -> np.ndarray:
+    """The score of the best path through each sample of ``s`` (rows: angle, wrapping round;
+    columns: radius) from its first column to its last, moving by at most one row from one
+    column to the next at a cost of ``turn`` per move: the sum of ``s`` along the path."""
+    def forward(a):
+        f = np.empty_like(a)
+        f[:, 0] = a[:, 0]
+        for j in range(1, a.shape[1]):
+            p = f[:, j - 1]
+            f[:, j] = a[:, j] + np.maximum(p, np.maximum(np.roll(p, 1), np.roll(p, -1)) - turn)
+        return f
+
+    return forward(s) + forward(s[:, ::-1])[:, ::-1] - s
+
+
+def _path_count(pol: np.ndarray, floor: float, col: int, px_per_row: float
+                ) -> tuple[int, np.ndarray]:
+    """The cracks through the annulus counted along their paths: ``pol`` is the opened polar
+    ridge of the annulus (rows: angle, columns: radius), ``floor`` the crest floor, ``col``
+    the column to count on, ``px_per_row`` the arc [px] of one row there. Each sample's ridge
+    (in floors, up to PATH_CAP, less one) is summed along the best path through the annulus
+    (see _best_paths); the same sum over the annulus with each circle turned at random by up
+    to PATH_NULL px of arc (a crack's samples scattered, the clutter around kept) says how
+    much the clutter alone gives, and a crack is a crest of the excess on circle ``col`` of at
+    least PATH_MIN floors a circle. Returns the count and the rows of the cracks."""
+    from scipy.ndimage import uniform_filter1d
+    from scipy.signal import find_peaks
+
+    s = np.clip(pol / floor, 0.0, PATH_CAP).astype(np.float32) - np.float32(1.0)
+    n_theta, width = s.shape
+    best = _best_paths(s, PATH_TURN)[:, col]
+    reach = max(2, int(round(PATH_NULL / px_per_row)))
+    rng = np.random.default_rng(0)
+    null = []
+    for _ in range(PATH_DRAWS):
+        turned = np.stack([np.roll(s[:, j], int(rng.integers(-reach, reach + 1)))
+                           for j in range(width)], axis=1)
+        null.append(_best_paths(turned, PATH_TURN)[:, col])
+    excess = (best - uniform_filter1d(np.mean(null, axis=0), size=reach, mode="wrap")) / width
+    pad = n_theta // 8
+    ext = np.r_[excess[-pad:], excess, excess[:pad]]
+    pk, _ = find_peaks(ext, height=PATH_MIN, prominence=PATH_PROM * PATH_MIN,
+                       distance=max(1, int(round(CREST_SEP / px_per_row))))
+    pk = pk - pad
+    rows = np.unique(pk[(pk >= 0) & (pk < n_theta)])
+    return len(rows), rows
 
 
 def _tracks(band: np.ndarray, min_extent: float, link_gap: float = 0.0, link_rows: float = 0.0,
