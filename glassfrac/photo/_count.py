@@ -141,7 +141,8 @@ PEAK_REL_SPAN = (0.0,)
 # hard 0.550, extreme 0.233 (true centre, the first 60); a second null made without the
 # cracks the first found: no count changed on 480 photos; the constants one at a time
 # (PATH_MIN 0.25-0.35, PATH_PROM 0.3-1, PATH_TURN 1-3, PATH_CAP 1.5-3, PATH_NULL 15-60,
-# PATH_FAR (1, 0.15)-(3, 0.35)): hard between 0.44 and 0.55 of 120, within the noise.
+# PATH_FAR (1, 0.15)-(3, 0.35)): hard between 0.44 and 0.55 of 120 (0.47 for these; a
+# simulation on the crack maps of the true-centre runs), within the noise.
 PATH_CAP = 2.0
 PATH_TURN = 2.0
 PATH_NULL = 30.0
