@@ -416,3 +416,29 @@ def test_a_second_crack_map_from_reused_responses_is_the_same_map():
     assert fresh.threshold == reused.threshold and fresh.threshold[0] < first.threshold[0]
     for name in ("ridge", "mask", "skeleton", "crests", "texture", "polarity"):
         np.testing.assert_array_equal(getattr(fresh, name), getattr(reused, name), err_msg=name)
+
+
+def test_threads_give_the_same_answer_as_one(monkeypatch, easy):
+    # The filter scales and the centre's candidate scores run in threads (glassfrac.photo._pool):
+    # the crack map, the centre and the count must be the same as computed one after another.
+    import glassfrac.photo._pool as pool
+    from glassfrac.photo._center import find_center
+    from glassfrac.photo._cracks import crack_map, working_gray
+    from glassfrac.photo._load import to_gray
+
+    img, _ = easy
+    gray, scale = working_gray(to_gray(img))
+
+    def answer():
+        cm = crack_map(gray, scale=scale)
+        return cm, find_center(cm.crests, cm.ux, cm.uy, support_from=cm.skeleton), analyze(img)
+
+    monkeypatch.setattr(pool.os, "cpu_count", lambda: 4)
+    cm4, c4, m4 = answer()
+    monkeypatch.setattr(pool.os, "cpu_count", lambda: 1)
+    cm1, c1, m1 = answer()
+    for name in ("ridge", "ridge_fine", "ux", "uy", "skeleton", "crests", "texture", "polarity"):
+        np.testing.assert_array_equal(getattr(cm4, name), getattr(cm1, name), err_msg=name)
+    assert c4 == c1
+    assert (m4.n_radial, m4.center_xy, m4.n_radial_interval) == (m1.n_radial, m1.center_xy,
+                                                                 m1.n_radial_interval)

@@ -23,6 +23,8 @@ import math
 
 import numpy as np
 
+from ._pool import threads
+
 __all__ = ["Center", "find_center"]
 
 N_SECTORS = 12  # direction sectors around a candidate centre (30 deg each)
@@ -115,30 +117,33 @@ def find_center(
     inv = np.float32(1.0 / (0.25 * diag))
 
     def score(cands: np.ndarray, sectors: bool, el) -> np.ndarray:
+        chunks = [cands[i:i + 128] for i in range(0, len(cands), 128)]
+        if len(chunks) == 1:
+            return score_chunk(chunks[0], sectors, el)
+        with threads(len(chunks)) as pool:
+            return np.concatenate(list(pool.map(lambda c: score_chunk(c, sectors, el), chunks)))
+
+    def score_chunk(cands: np.ndarray, sectors: bool, el) -> np.ndarray:
         x, y, ux_, uy_ = el
-        out = np.empty(len(cands), np.float32)
-        for i in range(0, len(cands), 128):
-            c = cands[i:i + 128].astype(np.float32)
-            vx = x[None] - c[:, :1]
-            vy = y[None] - c[:, 1:]
-            d2 = vx * vx + vy * vy
-            cos2 = (vx * ux_ + vy * uy_) ** 2 / (d2 + np.float32(1e-6))
-            sin2 = np.float32(1.0) - cos2
-            cos8 = (cos2 * cos2) ** 2 + np.float32(RING_WEIGHT) * (sin2 * sin2) ** 2
-            wgt = (d2 > r_min2) / (np.float32(1.0) + np.sqrt(d2) * inv)
-            vote = wgt * cos8
-            if not sectors:
-                out[i:i + 128] = vote.sum(-1) / np.maximum(wgt.sum(-1), 1e-6)
-                continue
-            # Votes summed per direction sector around the candidate and added up under a
-            # square root: an impact gets them from all round, a point on one crack (or on a
-            # scene edge, a text line) from one or two sectors only, however long the line.
-            sector = ((np.arctan2(vy, vx) + np.float32(np.pi)) * np.float32(N_SECTORS / (2 * np.pi))).astype(np.int8)
-            acc = np.zeros(len(c), np.float32)
-            for k in range(N_SECTORS):
-                acc += np.sqrt((vote * (sector == k)).sum(-1))
-            out[i:i + 128] = acc / np.sqrt(np.maximum(wgt.sum(-1), 1e-6))
-        return out
+        c = cands.astype(np.float32)
+        vx = x[None] - c[:, :1]
+        vy = y[None] - c[:, 1:]
+        d2 = vx * vx + vy * vy
+        cos2 = (vx * ux_ + vy * uy_) ** 2 / (d2 + np.float32(1e-6))
+        sin2 = np.float32(1.0) - cos2
+        cos8 = (cos2 * cos2) ** 2 + np.float32(RING_WEIGHT) * (sin2 * sin2) ** 2
+        wgt = (d2 > r_min2) / (np.float32(1.0) + np.sqrt(d2) * inv)
+        vote = wgt * cos8
+        if not sectors:
+            return vote.sum(-1) / np.maximum(wgt.sum(-1), 1e-6)
+        # Votes summed per direction sector around the candidate and added up under a
+        # square root: an impact gets them from all round, a point on one crack (or on a
+        # scene edge, a text line) from one or two sectors only, however long the line.
+        sector = ((np.arctan2(vy, vx) + np.float32(np.pi)) * np.float32(N_SECTORS / (2 * np.pi))).astype(np.int8)
+        acc = np.zeros(len(c), np.float32)
+        for k in range(N_SECTORS):
+            acc += np.sqrt((vote * (sector == k)).sum(-1))
+        return acc / np.sqrt(np.maximum(wgt.sum(-1), 1e-6))
 
     def refine(best, step, rounds, el):
         for _ in range(rounds):

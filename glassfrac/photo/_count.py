@@ -527,9 +527,14 @@ def _best_paths(s: np.ndarray, turn: float) -> np.ndarray:
     def forward(a):
         f = np.empty_like(a)
         f[:, 0] = a[:, 0]
+        side = np.empty_like(a[:, 0])
         for j in range(1, a.shape[1]):
             p = f[:, j - 1]
-            f[:, j] = a[:, j] + np.maximum(p, np.maximum(np.roll(p, 1), np.roll(p, -1)) - turn)
+            # The better of the two neighbouring rows (the angle wraps round).
+            np.maximum(p[:-2], p[2:], out=side[1:-1])
+            side[0] = max(p[-1], p[1])
+            side[-1] = max(p[-2], p[0])
+            f[:, j] = a[:, j] + np.maximum(p, side - turn)
         return f
 
     return forward(s) + forward(s[:, ::-1])[:, ::-1] - s
@@ -555,8 +560,8 @@ def _path_count(pol: np.ndarray, floor: float, col: int, px_per_row: float
     rng = np.random.default_rng(0)
     null = []
     for _ in range(PATH_DRAWS):
-        turned = np.stack([np.roll(s[:, j], int(rng.integers(-reach, reach + 1)))
-                           for j in range(width)], axis=1)
+        shift = np.array([rng.integers(-reach, reach + 1) for _ in range(width)])
+        turned = s[(np.arange(n_theta)[:, None] - shift[None, :]) % n_theta, np.arange(width)]
         null.append(_best_paths(turned, PATH_TURN)[:, col])
     excess = (best - uniform_filter1d(np.mean(null, axis=0), size=reach, mode="wrap")) / width
     pad = n_theta // 8

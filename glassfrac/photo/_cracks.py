@@ -18,6 +18,8 @@ import math
 
 import numpy as np
 
+from ._pool import threads
+
 __all__ = ["CrackMap", "crack_map", "working_gray"]
 
 # Working resolution: the long side is brought into this range. Below it, 1-px cracks of a
@@ -205,7 +207,11 @@ def crack_map(
         polarity = _dominant_polarity(raw[0][1], raw[0][2], high)
     if polarity not in ("both", "dark", "light"):
         raise ValueError(f"polarity must be 'auto', 'both', 'dark' or 'light', got {polarity!r}")
-    for s, bright, dark, phi in raw:
+    def suppressed(r):
+        """One scale's light and dark responses, each without the other's side lobes (or,
+        with one polarity dominant, its few minority cracks kept away from the dominant
+        ones), and the crack direction there."""
+        s, bright, dark, phi = r
         # A light crack has dark side lobes in the Hessian (and a dark one light lobes), at
         # about half its strength: a response beside a stronger one of the other polarity is
         # such a lobe, not a crack.
@@ -225,16 +231,21 @@ def crack_map(
                 bright = np.where(cv2.dilate(dark, se) < 0.5 * high, bright, 0.0)
             else:
                 dark = np.where(cv2.dilate(bright, se) < 0.5 * high, dark, 0.0)
+        # Along-crack direction: the eigenvector of the smaller-magnitude eigenvalue.
+        along = np.where(bright >= dark, phi, phi + np.pi / 2)
+        return s, bright, dark, np.sin(along), np.cos(along)
+
+    with threads(len(raw)) as pool:
+        scales = list(pool.map(suppressed, raw))
+    for s, bright, dark, sin_a, cos_a in scales:
         strength = np.maximum(bright, dark).astype(np.float32)
         if s <= FINE_MAX:
             fine = strength if fine is None else np.maximum(fine, strength)
         better = strength > best
         best = np.where(better, strength, best)
         pol = np.where(better, np.where(bright >= dark, 1, -1), pol).astype(np.int8)
-        # Along-crack direction: the eigenvector of the smaller-magnitude eigenvalue.
-        along = np.where(bright >= dark, phi, phi + np.pi / 2)
-        ux = np.where(better, np.sin(along), ux).astype(np.float32)
-        uy = np.where(better, np.cos(along), uy).astype(np.float32)
+        ux = np.where(better, sin_a, ux).astype(np.float32)
+        uy = np.where(better, cos_a, uy).astype(np.float32)
     ridge = np.maximum(best, 0.0)
     fine = ridge if fine is None else np.maximum(fine, 0.0)
     # The borders of the image are edges of the filters' padding, not cracks.
@@ -282,36 +293,44 @@ class Responses:
 
 
 def _responses(gray: np.ndarray, sigmas: tuple[float, ...]) -> Responses:
-    """The ridge responses of both polarities at each scale of ``sigmas`` (see crack_map)."""
+    """The ridge responses of both polarities at each scale of ``sigmas`` (see crack_map).
+    The scales are independent and their filters (SciPy's, OpenCV's, NumPy's) release the
+    GIL, so they run in threads (the same numbers as one after the other)."""
+    norm, noise = _normalise(gray)
+    grid = np.mgrid[0:gray.shape[0], 0:gray.shape[1]].astype(np.float32)
+    with threads(len(sigmas)) as pool:
+        raw = list(pool.map(lambda s: _scale_response(norm, grid, s, s == sigmas[0]), sigmas))
+    texture = raw[0][4] if raw else None
+    return Responses(gray.shape, tuple(sigmas), noise, [r[:4] for r in raw], texture)
+
+
+def _scale_response(norm: np.ndarray, grid: np.ndarray, s: float, with_texture: bool):
+    """The light and dark ridge responses of ``norm`` at scale ``s`` [px]: (s, bright, dark,
+    phi, texture), the texture (the blurred curvature energy) only ``with_texture``."""
     import cv2
     from skimage.feature import hessian_matrix, hessian_matrix_eigvals
 
-    norm, noise = _normalise(gray)
+    hrr, hrc, hcc = hessian_matrix(norm, s, mode="reflect", order="rc", use_gaussian_derivatives=False)
+    l1, l2 = hessian_matrix_eigvals([hrr, hrc, hcc])  # l1 >= l2
     texture = None
-    raw = []
-    grid = np.mgrid[0:gray.shape[0], 0:gray.shape[1]].astype(np.float32)
-    for s in sigmas:
-        hrr, hrc, hcc = hessian_matrix(norm, s, mode="reflect", order="rc", use_gaussian_derivatives=False)
-        l1, l2 = hessian_matrix_eigvals([hrr, hrc, hcc])  # l1 >= l2
-        if texture is None:
-            energy = (s * s * (np.abs(l1) + np.abs(l2))).astype(np.float32)
-            texture = cv2.GaussianBlur(energy, (0, 0), 3.0 * s)
-        smooth = cv2.GaussianBlur(norm, (0, 0), TWO_SIDED_SMOOTH * s)
-        s2 = s * s
-        phi = 0.5 * np.arctan2(2.0 * hrc, hrr - hcc)  # eigenvector of l1 in (row, col)
-        # A step edge curves as much as a ridge beside it; what tells them apart is the two
-        # sides: a light ridge is lighter than both, a step only than one. Each response is
-        # scaled by how evenly its two sides (2 sigma across the line) fall off, which also
-        # keeps ridges on a smooth ramp of light (the crushed zone's halo) and ridges crowded
-        # by a neighbour (near the impact), where subtracting the gradient would drop them.
-        cphi = np.cos(phi).astype(np.float32)
-        sphi = np.sin(phi).astype(np.float32)
-        d2s = np.float32(2.0 * s)
-        # Normal of a light ridge: phi + 90 deg, i.e. (row, col) = (-sin, cos); of a dark one: phi.
-        bright = s2 * (-l2 - np.abs(l1)) * _two_sided(smooth, grid, -d2s * sphi, d2s * cphi, +1)
-        dark = s2 * (l1 - np.abs(l2)) * _two_sided(smooth, grid, d2s * cphi, d2s * sphi, -1)
-        raw.append((s, bright.astype(np.float32), dark.astype(np.float32), phi))
-    return Responses(gray.shape, tuple(sigmas), noise, raw, texture)
+    if with_texture:
+        energy = (s * s * (np.abs(l1) + np.abs(l2))).astype(np.float32)
+        texture = cv2.GaussianBlur(energy, (0, 0), 3.0 * s)
+    smooth = cv2.GaussianBlur(norm, (0, 0), TWO_SIDED_SMOOTH * s)
+    s2 = s * s
+    phi = 0.5 * np.arctan2(2.0 * hrc, hrr - hcc)  # eigenvector of l1 in (row, col)
+    # A step edge curves as much as a ridge beside it; what tells them apart is the two
+    # sides: a light ridge is lighter than both, a step only than one. Each response is
+    # scaled by how evenly its two sides (2 sigma across the line) fall off, which also
+    # keeps ridges on a smooth ramp of light (the crushed zone's halo) and ridges crowded
+    # by a neighbour (near the impact), where subtracting the gradient would drop them.
+    cphi = np.cos(phi).astype(np.float32)
+    sphi = np.sin(phi).astype(np.float32)
+    d2s = np.float32(2.0 * s)
+    # Normal of a light ridge: phi + 90 deg, i.e. (row, col) = (-sin, cos); of a dark one: phi.
+    bright = s2 * (-l2 - np.abs(l1)) * _two_sided(smooth, grid, -d2s * sphi, d2s * cphi, +1)
+    dark = s2 * (l1 - np.abs(l2)) * _two_sided(smooth, grid, d2s * cphi, d2s * sphi, -1)
+    return s, bright.astype(np.float32), dark.astype(np.float32), phi, texture
 
 
 def _dominant_polarity(bright: np.ndarray, dark: np.ndarray, high: float) -> str:
