@@ -419,8 +419,10 @@ def test_a_second_crack_map_from_reused_responses_is_the_same_map():
 
 
 def test_threads_give_the_same_answer_as_one(monkeypatch, easy):
-    # The filter scales and the centre's candidate scores run in threads (glassfrac.photo._pool):
-    # the crack map, the centre and the count must be the same as computed one after another.
+    # The filter scales (in strips of rows) and the centre's candidate scores run in threads
+    # (glassfrac.photo._pool): the crack map, the centre and the count must be the same as
+    # computed one after another, and as each scale's filter over the whole image at once.
+    import glassfrac.photo._cracks as cracks
     import glassfrac.photo._pool as pool
     from glassfrac.photo._center import find_center
     from glassfrac.photo._cracks import crack_map, working_gray
@@ -437,8 +439,12 @@ def test_threads_give_the_same_answer_as_one(monkeypatch, easy):
     cm4, c4, m4 = answer()
     monkeypatch.setattr(pool.os, "cpu_count", lambda: 1)
     cm1, c1, m1 = answer()
-    for name in ("ridge", "ridge_fine", "ux", "uy", "skeleton", "crests", "texture", "polarity"):
-        np.testing.assert_array_equal(getattr(cm4, name), getattr(cm1, name), err_msg=name)
-    assert c4 == c1
-    assert (m4.n_radial, m4.center_xy, m4.n_radial_interval) == (m1.n_radial, m1.center_xy,
-                                                                 m1.n_radial_interval)
+    monkeypatch.setattr(cracks, "STRIP_ROWS", 10 ** 6)
+    cm0, c0, m0 = answer()
+    for other in (cm1, cm0):
+        for name in ("ridge", "ridge_fine", "ux", "uy", "skeleton", "crests", "texture", "polarity"):
+            np.testing.assert_array_equal(getattr(cm4, name), getattr(other, name), err_msg=name)
+    assert c4 == c1 == c0
+    assert ((m4.n_radial, m4.center_xy, m4.n_radial_interval)
+            == (m1.n_radial, m1.center_xy, m1.n_radial_interval)
+            == (m0.n_radial, m0.center_xy, m0.n_radial_interval))

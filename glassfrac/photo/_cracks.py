@@ -40,6 +40,8 @@ SINGLE_POLARITY = 0.9
 # 0.60 to 0.63 on medium and 0.07 to 0.17 on hard ones.
 TWO_SIDED_AT = (0.5, 1.0)
 TWO_SIDED_SMOOTH = 0.5
+# Rows per strip (at least) of the per-pixel part of the ridge filter, see _responses.
+STRIP_ROWS = 64
 # In a photo treated as one-polarity, ridges of the other polarity are kept where none of the
 # dominant one (at half the high threshold) lies within MINORITY_APART scales. Dropping them
 # all lost every light crack of a mostly dark-cracked photo (5 of 14 on medium_962004); on the
@@ -294,29 +296,61 @@ class Responses:
 
 def _responses(gray: np.ndarray, sigmas: tuple[float, ...]) -> Responses:
     """The ridge responses of both polarities at each scale of ``sigmas`` (see crack_map).
-    The scales are independent and their filters (SciPy's, OpenCV's, NumPy's) release the
-    GIL, so they run in threads (the same numbers as one after the other)."""
+    The filters (SciPy's, OpenCV's, NumPy's) release the GIL, so the work runs in threads:
+    first each scale's Hessian, then the per-pixel rest in strips of rows of every scale
+    (more pieces than cores keep them all busy; the same numbers as in one piece)."""
     norm, noise = _normalise(gray)
     grid = np.mgrid[0:gray.shape[0], 0:gray.shape[1]].astype(np.float32)
-    with threads(len(sigmas)) as pool:
-        raw = list(pool.map(lambda s: _scale_response(norm, grid, s, s == sigmas[0]), sigmas))
-    texture = raw[0][4] if raw else None
-    return Responses(gray.shape, tuple(sigmas), noise, [r[:4] for r in raw], texture)
+    rows = gray.shape[0]
+    step = max(STRIP_ROWS, -(-rows // 4))
+    strips = [(r, min(rows, r + step)) for r in range(0, rows, step)]
+    work = [(k, r) for k in range(len(sigmas)) for r in strips]
+    with threads(len(work)) as pool:
+        # A strip waits for its scale's Hessian, which was queued (so started) before it.
+        hess = [pool.submit(_scale_hessian, norm, s) for s in sigmas]
+        texture = pool.submit(lambda: _texture(hess[0].result(), sigmas[0])) if sigmas else None
+        parts = [pool.submit(lambda k, r: _strip_response(hess[k].result(), grid, sigmas[k], r),
+                             k, r) for k, r in work]
+        parts = [p.result() for p in parts]
+        texture = texture and texture.result()
+    raw = []
+    for k, s in enumerate(sigmas):
+        mine = [p for (j, _), p in zip(work, parts) if j == k]
+        bright, dark, phi = (np.concatenate([p[i] for p in mine]) for i in range(3))
+        raw.append((s, bright, dark, phi))
+    return Responses(gray.shape, tuple(sigmas), noise, raw, texture)
 
 
-def _scale_response(norm: np.ndarray, grid: np.ndarray, s: float, with_texture: bool):
-    """The light and dark ridge responses of ``norm`` at scale ``s`` [px]: (s, bright, dark,
-    phi, texture), the texture (the blurred curvature energy) only ``with_texture``."""
+def _blur(img: np.ndarray, sigma: float) -> np.ndarray:
+    """OpenCV's Gaussian blur of ``img`` by ``sigma`` [px] (kernel size from sigma)."""
     import cv2
+
+    return cv2.GaussianBlur(img, (0, 0), sigma)
+
+
+def _texture(hess, s: float) -> np.ndarray:
+    """The curvature energy at scale ``s`` [px] from its ``hess`` (see _scale_hessian),
+    blurred over 3 ``s``: where the image is busy with fine structure in all directions."""
+    l1, l2 = hess[3:5]
+    return _blur((s * s * (np.abs(l1) + np.abs(l2))).astype(np.float32), 3.0 * s)
+
+
+def _scale_hessian(norm: np.ndarray, s: float):
+    """The Hessian of ``norm`` at scale ``s`` [px], its eigenvalues and the image smoothed for
+    the two-sided test: (hrr, hrc, hcc, l1, l2, smooth), l1 >= l2."""
     from skimage.feature import hessian_matrix, hessian_matrix_eigvals
 
     hrr, hrc, hcc = hessian_matrix(norm, s, mode="reflect", order="rc", use_gaussian_derivatives=False)
-    l1, l2 = hessian_matrix_eigvals([hrr, hrc, hcc])  # l1 >= l2
-    texture = None
-    if with_texture:
-        energy = (s * s * (np.abs(l1) + np.abs(l2))).astype(np.float32)
-        texture = cv2.GaussianBlur(energy, (0, 0), 3.0 * s)
-    smooth = cv2.GaussianBlur(norm, (0, 0), TWO_SIDED_SMOOTH * s)
+    l1, l2 = hessian_matrix_eigvals([hrr, hrc, hcc])
+    return hrr, hrc, hcc, l1, l2, _blur(norm, TWO_SIDED_SMOOTH * s)
+
+
+def _strip_response(hess, grid: np.ndarray, s: float, strip: tuple[int, int]):
+    """The light and dark ridge responses at scale ``s`` [px] on the rows ``strip`` (start,
+    stop) from that scale's ``hess`` (see _scale_hessian): (bright, dark, phi)."""
+    r0, r1 = strip
+    hrr, hrc, hcc, l1, l2 = (a[r0:r1] for a in hess[:5])
+    smooth = hess[5]
     s2 = s * s
     phi = 0.5 * np.arctan2(2.0 * hrc, hrr - hcc)  # eigenvector of l1 in (row, col)
     # A step edge curves as much as a ridge beside it; what tells them apart is the two
@@ -327,10 +361,11 @@ def _scale_response(norm: np.ndarray, grid: np.ndarray, s: float, with_texture: 
     cphi = np.cos(phi).astype(np.float32)
     sphi = np.sin(phi).astype(np.float32)
     d2s = np.float32(2.0 * s)
+    g = grid[:, r0:r1]
     # Normal of a light ridge: phi + 90 deg, i.e. (row, col) = (-sin, cos); of a dark one: phi.
-    bright = s2 * (-l2 - np.abs(l1)) * _two_sided(smooth, grid, -d2s * sphi, d2s * cphi, +1)
-    dark = s2 * (l1 - np.abs(l2)) * _two_sided(smooth, grid, d2s * cphi, d2s * sphi, -1)
-    return s, bright.astype(np.float32), dark.astype(np.float32), phi, texture
+    bright = s2 * (-l2 - np.abs(l1)) * _two_sided(smooth, g, -d2s * sphi, d2s * cphi, +1, r0)
+    dark = s2 * (l1 - np.abs(l2)) * _two_sided(smooth, g, d2s * cphi, d2s * sphi, -1, r0)
+    return bright.astype(np.float32), dark.astype(np.float32), phi
 
 
 def _dominant_polarity(bright: np.ndarray, dark: np.ndarray, high: float) -> str:
@@ -368,11 +403,12 @@ def _crest(ridge: np.ndarray, ux: np.ndarray, uy: np.ndarray) -> np.ndarray:
     return (ridge >= a) & (ridge >= b) & (ridge > 0)
 
 
-def _two_sided(smooth, grid, oy, ox, sign: int) -> np.ndarray:
+def _two_sided(smooth, grid, oy, ox, sign: int, row0: int = 0) -> np.ndarray:
     """How evenly ``smooth`` falls off on both sides of each pixel, at the offsets ``oy, ox``
     [px] across the line (times each of TWO_SIDED_AT, the larger drop per side): min/max of
     the two drops (light ridges: ``sign`` +1, dark: -1), 0 where one side does not drop (a
-    step edge), 1 for a symmetric ridge."""
+    step edge), 1 for a symmetric ridge. ``grid`` is the (row, col) of the pixels to test:
+    the rows of ``smooth`` from ``row0`` on (a strip, see _responses)."""
     import cv2
 
     yy, xx = grid
@@ -382,8 +418,9 @@ def _two_sided(smooth, grid, oy, ox, sign: int) -> np.ndarray:
                       borderMode=cv2.BORDER_REFLECT)
         b = cv2.remap(smooth, xx - f * ox, yy - f * oy, cv2.INTER_LINEAR,
                       borderMode=cv2.BORDER_REFLECT)
-        a = sign * (smooth - a)
-        b = sign * (smooth - b)
+        here = smooth[row0:row0 + a.shape[0]]
+        a = sign * (here - a)
+        b = sign * (here - b)
         da = a if da is None else np.maximum(da, a)
         db = b if db is None else np.maximum(db, b)
     lo = np.minimum(da, db)
