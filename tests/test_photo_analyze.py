@@ -104,16 +104,48 @@ def test_no_star_is_not_found(kind):
     assert m.reason and m.n_radial is None
 
 
-@pytest.mark.parametrize("scene", ["astronaut", "chelsea", "camera", "immunohistochemistry", "text"])
+@pytest.mark.parametrize("scene", ["astronaut", "chelsea", "camera", "immunohistochemistry", "text",
+                                   "rocket"])
 def test_busy_crack_free_scenes_are_not_stars(scene):
     # Sharp photos with many straight edges and no crack at all: some point of their edges
     # always scores best, and enough of them point at it, but it stands out of the voting grid
-    # no more than other points do (these five were reported as stars before).
+    # no more than other points do, or random halves of the edges do not find it again (these
+    # six were reported as stars before; "rocket" stood out of the grid).
     import skimage.data
 
     m = analyze(getattr(skimage.data, scene)())
     assert not m.found
     assert m.reason and m.n_radial is None
+
+
+def test_an_impact_is_found_again_by_halves_of_its_cracks():
+    # Every random half of a star's cracks finds its centre again. A star of a few cracks has
+    # halves with one crack or none, which find nothing: it stands on its prominence and the
+    # share of crack pixels pointing at it instead.
+    import cv2
+
+    from glassfrac.photo._center import find_center
+    from glassfrac.photo._cracks import crack_map, working_gray
+    from glassfrac.photo._load import to_gray
+
+    def centre(img):
+        gray, scale = working_gray(to_gray(img))
+        cm = crack_map(gray, scale=scale)
+        return find_center(cm.crests, cm.ux, cm.uy, support_from=cm.skeleton)
+
+    img = np.full((480, 640), 170, np.uint8)
+    for a in np.linspace(0, 2 * np.pi, 12, endpoint=False) + 0.1:
+        cv2.line(img, (320, 240), (int(320 + 400 * np.cos(a)), int(240 + 400 * np.sin(a))), 90, 2,
+                 cv2.LINE_AA)
+    c = centre(img)
+    assert np.hypot(c.xy[0] - 320, c.xy[1] - 240) < 3
+    assert c.stability == 1.0
+    assert analyze(img).n_radial == 12
+    img, truth = render_photo(handmade_star(2, n_radial=4, n_rings=0), seed=2, level="easy",
+                              size=(480, 640))
+    assert centre(img).stability < 0.5
+    m = analyze(img)
+    assert m.found and m.n_radial == truth["n_radial"] == 4
 
 
 def test_overlay_written(tmp_path, easy):

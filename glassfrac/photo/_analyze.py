@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from .._errors import GlassfracError
+from ._center import HALVES
 from ._load import load_image, to_gray
 
 __all__ = ["Measurement", "analyze"]
@@ -39,12 +40,31 @@ LINE_COHERENT = 0.9
 # median, in median absolute deviations: _center.Center.prominence) for a found centre to be
 # an impact. The support test alone (the share of crack pixels pointing at it) passed 16 of 36
 # crack-free photos (scikit-image's sample scenes, sharp and blurred by 2 px) as stars with
-# made-up counts; with this, 2 of 36 (both views of "rocket"). On 40 dev photos per level
-# the easy and medium ones were 5.5 and 3.8 spreads out or more (10th percentile); hard ones
-# lost 5 of their 25 centres within 10 px (and 3 of the 6 wrong ones), extreme ones 0 of 7
-# (and 17 of 19 wrong ones: counts around a wrong centre, which agreed with the truth only by
-# chance).
+# made-up counts; with this, 2 of 36 (both views of "rocket"). Of 46 views (sharp and blurred
+# by 2 px) of 23 sample images, 5 were stars with this alone ("rocket" and
+# "shepp_logan_phantom" twice, the sharp "logo") and 2 with the halves below as well (the
+# sharp "logo", the blurred "shepp_logan_phantom").
 MIN_PROMINENCE = 2.5
+# And how many of _center.HALVES random halves of the crack pieces must find the centre again
+# (_center.Center.stability): an impact's cracks all point at it, so any half of them does;
+# the best point of a scene's edges is a coincidence of a few lines that half of them seldom
+# repeat. A found centre stands (_stands) with MIN_STABLE_HALVES and a prominence of at least
+# MIN_PROMINENCE_STABLE (the vanishing point of a page of text lines is stable too, but stands
+# out of the grid by 1.5 only), or with MIN_PROMINENCE and either MIN_STABLE_HALVES_PROMINENT
+# or STABLE_SUPPORT of the crack pixels pointing at it (a star of 3 or 4 clean cracks has halves
+# with one crack or none, which find nothing, and nearly all its pixels point at its centre;
+# the crack-free crops below reached 0.58 at most). The prominence alone is a poor test: on
+# the dev photos (seeds 962000-962179) 41 of 136 crack-free scene crops reached 2.5, and 30 of
+# the 134 hard photos whose centre was right within 15 px did not. There, with the other
+# checks as they were, this took the false stars among 144 crops from 0.090 to 0.042, hard
+# photos within max(1, 15 %) from 0.444 to 0.472 and extreme ones from 0.072 to 0.100. On
+# fresh seeds (962180-962239, 60 photos per level, and 144 fresh crops) false stars went from
+# 0.090 to 0.056, easy ones stayed exact, medium within went from 0.967 to 0.983, hard from
+# 0.383 to 0.400, extreme from 0.067 to 0.050 (one photo).
+MIN_STABLE_HALVES = 5
+MIN_STABLE_HALVES_PROMINENT = 3
+MIN_PROMINENCE_STABLE = 1.8
+STABLE_SUPPORT = 0.6
 # Wide cracks: the ridge filters' fine scales (up to 1.8 px) see a crack wider than about
 # WIDE_PX working px as two edges, and the count falls apart. Such a photo (a close-up) is
 # analysed again at the resolution that makes its cracks WIDE_TARGET px wide, and that answer
@@ -209,6 +229,17 @@ def analyze(
     return _done(m, t0)
 
 
+def _stands(c) -> bool:
+    """Whether a found centre ``c`` (_center.Center) is an impact's: found again by nearly
+    all random halves of the crack pieces, or standing out of the voting grid and found again
+    by half of them or pointed at by most crack pixels (see MIN_STABLE_HALVES)."""
+    k = round(c.stability * HALVES)
+    if k >= MIN_STABLE_HALVES and c.prominence >= MIN_PROMINENCE_STABLE:
+        return True
+    return c.prominence >= MIN_PROMINENCE and (k >= MIN_STABLE_HALVES_PROMINENT
+                                               or c.support >= STABLE_SUPPORT)
+
+
 def _quiet(m: Measurement) -> bool:
     """Whether the photo's crack map (ridge strength) is quiet: its 90th percentile under
     FAINT_QUIET times FAINT_FLOOR (see FAINT_FLOOR)."""
@@ -320,11 +351,12 @@ def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug
             "anyway"
         )
         return _done(m, t0)
-    if center is None and c.prominence < MIN_PROMINENCE:
+    if center is None and not _stands(c):
         m.reason = (
-            "the crack pieces point at no one place much more than at others (the best centre "
-            f"stands out of the voting grid by {c.prominence:.1f} spreads, an impact by at "
-            f"least {MIN_PROMINENCE:g}): no star pattern found; give --center to count anyway"
+            f"the crack pieces point at no one place: {round(c.stability * HALVES)} of {HALVES} "
+            "random halves of them find the best centre again (an impact's cracks all point at "
+            f"it, so any half of them finds it), and it stands out of the voting grid by "
+            f"{c.prominence:.1f} spreads: no star pattern found; give --center to count anyway"
         )
         return _done(m, t0)
     if counts.valid_fraction < 0.6:

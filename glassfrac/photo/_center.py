@@ -44,13 +44,21 @@ RING_WEIGHT = 0.5
 # (150 easy dev photos: exact count 0.947 without this, 0.967 with it).
 POLISH = 160.0
 POLISH_SUPPORT = 0.5
+# The centre's stability: the share of HALVES random halves of the crack pieces (connected
+# pieces of the crest map, each half about half of them) whose own best centre comes within
+# STABLE_WITHIN of the diagonal of the centre of all of them (see find_center).
+HALVES = 6
+STABLE_WITHIN = 0.015
 
 
 @dataclasses.dataclass(frozen=True)
 class Center:
     """A centre at working resolution: ``xy`` [px], ``support`` (share of crack pixels that
     point at it within 18 deg), ``n_lines`` (crack pixels used), ``tolerance`` (final grid
-    step [px]), ``ring_support`` (share that run across the rays from it within 18 deg)."""
+    step [px]), ``ring_support`` (share that run across the rays from it within 18 deg),
+    ``prominence`` (how far the best cell of the coarse grid stands out of the others, in
+    median absolute deviations from their median), ``stability`` (the share of random halves
+    of the crack pieces that find the centre again, see HALVES)."""
 
     xy: tuple[float, float]
     support: float
@@ -58,6 +66,7 @@ class Center:
     tolerance: float
     ring_support: float = 0.0
     prominence: float = 0.0
+    stability: float = 0.0
 
 
 def segments(skeleton: np.ndarray) -> np.ndarray:
@@ -94,6 +103,7 @@ def find_center(
     *,
     max_points: int = 2500,
     support_from: np.ndarray | None = None,
+    halves: int = HALVES,
 ) -> Center | None:
     """The point the crack line elements converge on, or None without enough crack pixels.
 
@@ -115,15 +125,21 @@ def find_center(
     r_min = 0.02 * diag
     r_min2 = np.float32(r_min * r_min)
     inv = np.float32(1.0 / (0.25 * diag))
+    masks = _halves(skeleton, el, halves)
 
-    def score(cands: np.ndarray, sectors: bool, el) -> np.ndarray:
+    def score(cands: np.ndarray, sectors: bool, el, masks=None):
+        """The candidates' scores, and with ``masks`` (one column per half of the line
+        elements) each half's scores beside them."""
         chunks = [cands[i:i + 128] for i in range(0, len(cands), 128)]
         if len(chunks) == 1:
-            return score_chunk(chunks[0], sectors, el)
-        with threads(len(chunks)) as pool:
-            return np.concatenate(list(pool.map(lambda c: score_chunk(c, sectors, el), chunks)))
+            parts = [score_chunk(chunks[0], sectors, el, masks)]
+        else:
+            with threads(len(chunks)) as pool:
+                parts = list(pool.map(lambda c: score_chunk(c, sectors, el, masks), chunks))
+        full = np.concatenate([p[0] for p in parts])
+        return full if masks is None else (full, np.concatenate([p[1] for p in parts]))
 
-    def score_chunk(cands: np.ndarray, sectors: bool, el) -> np.ndarray:
+    def score_chunk(cands: np.ndarray, sectors: bool, el, masks):
         x, y, ux_, uy_ = el
         c = cands.astype(np.float32)
         vx = x[None] - c[:, :1]
@@ -135,15 +151,22 @@ def find_center(
         wgt = (d2 > r_min2) / (np.float32(1.0) + np.sqrt(d2) * inv)
         vote = wgt * cos8
         if not sectors:
-            return vote.sum(-1) / np.maximum(wgt.sum(-1), 1e-6)
+            return vote.sum(-1) / np.maximum(wgt.sum(-1), 1e-6), None
         # Votes summed per direction sector around the candidate and added up under a
         # square root: an impact gets them from all round, a point on one crack (or on a
         # scene edge, a text line) from one or two sectors only, however long the line.
         sector = ((np.arctan2(vy, vx) + np.float32(np.pi)) * np.float32(N_SECTORS / (2 * np.pi))).astype(np.int8)
         acc = np.zeros(len(c), np.float32)
+        half = None if masks is None else np.zeros((len(c), masks.shape[1]), np.float32)
         for k in range(N_SECTORS):
-            acc += np.sqrt((vote * (sector == k)).sum(-1))
-        return acc / np.sqrt(np.maximum(wgt.sum(-1), 1e-6))
+            vk = vote * (sector == k)
+            acc += np.sqrt(vk.sum(-1))
+            if masks is not None:
+                half += np.sqrt(vk @ masks)
+        full = acc / np.sqrt(np.maximum(wgt.sum(-1), 1e-6))
+        if masks is not None:
+            half /= np.sqrt(np.maximum(wgt @ masks, 1e-6))
+        return full, half
 
     def refine(best, step, rounds, el):
         for _ in range(rounds):
@@ -158,24 +181,49 @@ def find_center(
     gx = np.arange(step / 2, w, step)
     gy = np.arange(step / 2, h, step)
     cands = np.stack(np.meshgrid(gx, gy), -1).reshape(-1, 2).astype(np.float32)
-    grid = score(cands, True, el)
+    grid, half_grid = score(cands, True, el, masks)
     best = cands[int(np.argmax(grid))]
     # How far the best cell stands out of the others: an impact is a sharp peak, the best
     # point of a scene's edges a mild one.
     med = float(np.median(grid))
     mad = float(np.median(np.abs(grid - med))) + 1e-9
     prominence = (float(grid.max()) - med) / mad
+    first = step
     best, step = refine(best, step, 3, el)
+    # Each half of the crack pieces on its own: an impact's cracks all point at it, so any
+    # half of them finds it again; the best point of a scene's edges is a coincidence of a
+    # few lines, which half of them seldom repeat.
+    stable = 0
+    for b in range(masks.shape[1]):
+        keep = masks[:, b] > 0
+        if keep.sum() < 2:
+            continue
+        sub = tuple(a[keep] for a in el)
+        xy, _ = refine(cands[int(np.argmax(half_grid[:, b]))], first, 3, sub)
+        stable += math.hypot(*(xy - best)) <= STABLE_WITHIN * diag
+    stability = stable / max(masks.shape[1], 1)
     if support_from is not None:
         el = _elements(support_from, ux, uy, max_points)
         if el is None:
-            return Center((float(best[0]), float(best[1])), 0.0, 0, float(step), 0.0, prominence)
+            return Center((float(best[0]), float(best[1])), 0.0, 0, float(step), 0.0, prominence,
+                          stability)
     support, ring_support, n_far = _supports(el, best, r_min)
     if support_from is not None and POLISH and support >= POLISH_SUPPORT:
         best, step = refine(best, diag / POLISH, 2, el)
         support, ring_support, n_far = _supports(el, best, r_min)
     return Center((float(best[0]), float(best[1])), support, n_far, float(step), ring_support,
-                  prominence)
+                  prominence, stability)
+
+
+def _halves(pieces: np.ndarray, el, n: int) -> np.ndarray:
+    """``n`` random halves (seeded: the same every time) of the connected pieces of the mask
+    ``pieces``, as (len(el[0]), n) float32 columns of 1 for the line elements ``el`` (see
+    _elements) that each half holds and 0 for the others."""
+    import cv2
+
+    n_labels, labels = cv2.connectedComponents(pieces.astype(np.uint8), connectivity=8)
+    keep = np.random.default_rng(0).random((n_labels, n)) < 0.5
+    return keep[labels[el[1].astype(np.intp), el[0].astype(np.intp)]].astype(np.float32)
 
 
 def _supports(el, xy, r_min: float) -> tuple[float, float, int]:
