@@ -132,3 +132,17 @@ def test_dask_local_cluster_matches_serial(photo_set, serial, tmp_path):
         again = extract(rows, scheduler=cluster.scheduler_address, cache_dir=tmp_path / "c",
                         progress=False)
         assert (again.computed, again.from_cache) == (0, 3)
+
+
+def test_a_changed_analysis_does_not_reuse_the_cache(photo_set, tmp_path, monkeypatch):
+    # The key holds a fingerprint of the analysis's source, so measurements cached by an
+    # earlier analysis (the same version number) are made again.
+    import glassfrac.calibrate._extract as ex
+
+    _, rows = photo_set
+    cache = tmp_path / "cache"
+    assert len(ex.analysis_fingerprint()) == 64
+    assert extract(rows[:1], cache_dir=cache, progress=False).computed == 1
+    assert extract(rows[:1], cache_dir=cache, progress=False).from_cache == 1
+    monkeypatch.setattr(ex, "analysis_fingerprint", lambda: "0" * 64)
+    assert extract(rows[:1], cache_dir=cache, progress=False).computed == 1

@@ -2,15 +2,17 @@
 progress bar on stderr, parallel workers, a cache, and a Dask path for sets beyond one machine.
 
 The cache holds one JSON file per (photo content, analysis settings): the key is the SHA-256
-of the file's bytes together with the centre, the pixel scale and the version of glassfrac, so
-a re-run skips photos that did not change, and renaming or moving a photo does not invalidate
-it, while editing it or its manifest cells does.
+of the file's bytes together with the centre, the pixel scale, the version of glassfrac and a
+fingerprint of the photo analysis's source (:func:`analysis_fingerprint`), so a re-run skips
+photos that did not change, and renaming or moving a photo does not invalidate it, while
+editing it, its manifest cells or the analysis does.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
 import dataclasses
+import functools
 import hashlib
 import json
 import os
@@ -21,7 +23,7 @@ from typing import Any
 from .._errors import GlassfracError
 from ._manifest import ManifestRow, SkippedRow
 
-__all__ = ["ExtractionResult", "extract", "file_sha256", "cache_key"]
+__all__ = ["ExtractionResult", "analysis_fingerprint", "extract", "file_sha256", "cache_key"]
 
 
 def file_sha256(path: str | Path) -> str:
@@ -32,6 +34,18 @@ def file_sha256(path: str | Path) -> str:
     return h.hexdigest()
 
 
+@functools.lru_cache(maxsize=None)
+def analysis_fingerprint() -> str:
+    """The SHA-256 of the photo analysis's source files (glassfrac/photo but its renderer): a
+    cached measurement is reused only by the analysis that made it, whatever the version
+    number says."""
+    h = hashlib.sha256()
+    for path in sorted((Path(__file__).resolve().parents[1] / "photo").glob("*.py")):
+        if path.name != "synth.py":
+            h.update(path.name.encode() + b"\0" + path.read_bytes())
+    return h.hexdigest()
+
+
 def _settings(row: ManifestRow) -> dict[str, Any]:
     from .. import __version__
 
@@ -39,6 +53,7 @@ def _settings(row: ManifestRow) -> dict[str, Any]:
         "center": None if row.center is None else [float(row.center[0]), float(row.center[1])],
         "pixel_scale": row.pixel_scale,
         "glassfrac": __version__,
+        "analysis": analysis_fingerprint(),
     }
 
 

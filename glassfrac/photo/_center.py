@@ -115,7 +115,10 @@ def find_center(
     directions (an impact) beat as many from one line. A coarse grid over the photo is
     refined three times around its best cell. ``support`` and ``ring_support`` of the result
     are measured on the pixels of ``support_from`` when given (the crack skeleton, when the
-    votes came from fainter line elements), else on those that voted.
+    votes came from fainter line elements), else on those that voted. ``stability``: each of
+    ``halves`` random halves of the connected pieces of ``skeleton`` is scored on the same
+    grid and refined on its own, and the share of them whose centre comes within
+    STABLE_WITHIN of the diagonal of the centre of all (before the polish below) is reported.
     """
     el = _elements(skeleton, ux, uy, max_points)
     if el is None:
