@@ -46,21 +46,21 @@ LINE_COHERENT = 0.9
 # sharp "logo", the blurred "shepp_logan_phantom").
 MIN_PROMINENCE = 2.5
 # And how many of _center.HALVES random halves of the crack pieces must find the centre again
-# (_center.Center.stability): an impact's cracks all point at it, so any half of them does;
-# the best point of a scene's edges is a coincidence of a few lines that half of them seldom
-# repeat. A found centre stands (_stands) with MIN_STABLE_HALVES and a prominence of at least
+# (_center.Center.stability): an impact's cracks all point at it, so any half of them does; the
+# best point of a scene's edges is a coincidence of a few lines that half of them seldom repeat.
+# A found centre stands (_stands) with MIN_STABLE_HALVES and a prominence of at least
 # MIN_PROMINENCE_STABLE (the vanishing point of a page of text lines is stable too, but stands
-# out of the grid by 1.5 only), or with MIN_PROMINENCE and either MIN_STABLE_HALVES_PROMINENT
-# or STABLE_SUPPORT of the crack pixels pointing at it (a star of 3 or 4 clean cracks has halves
-# with one crack or none, which find nothing, and nearly all its pixels point at its centre;
-# the crack-free crops below reached 0.58 at most). The prominence alone is a poor test: on
-# the dev photos (seeds 962000-962179) 41 of 136 crack-free scene crops reached 2.5, and 30 of
-# the 134 hard photos whose centre was right within 15 px did not. There, with the other
-# checks as they were, this took the false stars among 144 crops from 0.090 to 0.042, hard
-# photos within max(1, 15 %) from 0.444 to 0.472 and extreme ones from 0.072 to 0.100. On
-# fresh seeds (962180-962239, 60 photos per level, and 144 fresh crops) false stars went from
-# 0.090 to 0.056, easy ones stayed exact, medium within went from 0.967 to 0.983, hard from
-# 0.383 to 0.400, extreme from 0.067 to 0.050 (one photo).
+# out of the grid by 1.5 only), or with MIN_PROMINENCE and either MIN_STABLE_HALVES_PROMINENT or
+# STABLE_SUPPORT of the crack pixels pointing at it (a star of 3 or 4 clean cracks has halves
+# with one crack or none, which find nothing, and nearly all its pixels point at its centre; the
+# crack-free crops below reached 0.58 at most). The prominence alone is a poor test: on the dev
+# photos (seeds 962000-962179) 41 of 136 crack-free scene crops reached 2.5, and 30 of the 134
+# hard photos whose centre was right within 15 px did not. There (simulated on the answers with
+# this gate off, the other checks as they were) this took the false stars among 144 crops from
+# 0.090 to 0.042, hard photos within max(1, 15 %) from 0.444 to 0.472 and extreme ones from
+# 0.072 to 0.100. On fresh seeds (962180-962239, 60 photos per level, and 144 fresh crops) false
+# stars went from 0.090 to 0.056, easy ones stayed exact, medium within went from 0.967 to
+# 0.983, hard from 0.383 to 0.400, extreme from 0.067 to 0.050 (one photo).
 MIN_STABLE_HALVES = 5
 MIN_STABLE_HALVES_PROMINENT = 3
 MIN_PROMINENCE_STABLE = 1.8
