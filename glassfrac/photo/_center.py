@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from ._pool import threads
+from ._pool import one_blas_thread, threads
 
 __all__ = ["Center", "find_center"]
 
@@ -184,7 +184,8 @@ def find_center(
     gx = np.arange(step / 2, w, step)
     gy = np.arange(step / 2, h, step)
     cands = np.stack(np.meshgrid(gx, gy), -1).reshape(-1, 2).astype(np.float32)
-    grid, half_grid = score(cands, True, el, masks)
+    with one_blas_thread():
+        grid, half_grid = score(cands, True, el, masks)
     best = cands[int(np.argmax(grid))]
     # How far the best cell stands out of the others: an impact is a sharp peak, the best
     # point of a scene's edges a mild one.
