@@ -8,8 +8,40 @@ import cv2
 import numpy as np
 import pytest
 
-from glassfrac.photo._count import _radial_opening, _rings, _tracks
+from glassfrac.photo._center import N_SECTORS, _sectors
+from glassfrac.photo._count import _median, _radial_opening, _rings, _tracks
 from glassfrac.photo._cracks import crack_map
+
+
+def test_direction_sectors_are_the_arctan2_bins():
+    """The centre's vote sectors, read off cosines, are the bins of atan2 in float32, on the
+    axes too (a grid point and a pixel often share a row or a column) and all round."""
+    rng = np.random.default_rng(3)
+    ints = rng.integers(-1300, 1301, (3, 200_000)).astype(np.float32)
+    ints[1, ::3] = 0  # on the x axis
+    ints[2, ::3] = 0  # on the y axis
+    axes = np.array([[5, -5, 0, 0, 7, -7], [0, 0, 5, -5, 7, -7]], np.float32)
+    vx = np.concatenate([ints[0], ints[0], ints[2], axes[0]])
+    vy = np.concatenate([ints[1], ints[1][::-1], ints[0], axes[1]])
+    keep = (vx != 0) | (vy != 0)
+    vx, vy = vx[keep], vy[keep]
+    want = ((np.arctan2(vy, vx) + np.float32(np.pi)) * np.float32(N_SECTORS / (2 * np.pi))
+            ).astype(np.int8)
+    got = _sectors(vx, vy, np.sqrt(vx * vx + vy * vy))
+    assert np.array_equal(got, want)
+    assert set(np.unique(got)) == set(range(N_SECTORS + 1))  # every sector, and -x in none
+    # Off the integer grid the two differ only at the sector edges, where float32 atan2 and
+    # the cosine round differently (a few in 100 000).
+    fx, fy = (rng.random((2, 200_000)) * 2600 - 1300).astype(np.float32)
+    want = ((np.arctan2(fy, fx) + np.float32(np.pi)) * np.float32(N_SECTORS / (2 * np.pi))
+            ).astype(np.int8)
+    assert (_sectors(fx, fy, np.sqrt(fx * fx + fy * fy)) != want).mean() < 3e-4
+
+
+@pytest.mark.parametrize("n", [1, 2, 5, 6])
+def test_median_is_numpys(n):
+    v = np.random.default_rng(n).random(n)
+    assert _median(v) == float(np.median(v))
 
 
 def test_radial_opening_keeps_slanted_cracks_and_drops_rings():

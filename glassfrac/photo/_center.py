@@ -151,14 +151,15 @@ def find_center(
         cos2 = (vx * ux_ + vy * uy_) ** 2 / (d2 + np.float32(1e-6))
         sin2 = np.float32(1.0) - cos2
         cos8 = (cos2 * cos2) ** 2 + np.float32(RING_WEIGHT) * (sin2 * sin2) ** 2
-        wgt = (d2 > r_min2) / (np.float32(1.0) + np.sqrt(d2) * inv)
+        dist = np.sqrt(d2)
+        wgt = (d2 > r_min2) / (np.float32(1.0) + dist * inv)
         vote = wgt * cos8
         if not sectors:
             return vote.sum(-1) / np.maximum(wgt.sum(-1), 1e-6), None
         # Votes summed per direction sector around the candidate and added up under a
         # square root: an impact gets them from all round, a point on one crack (or on a
         # scene edge, a text line) from one or two sectors only, however long the line.
-        sector = ((np.arctan2(vy, vx) + np.float32(np.pi)) * np.float32(N_SECTORS / (2 * np.pi))).astype(np.int8)
+        sector = _sectors(vx, vy, dist)
         acc = np.zeros(len(c), np.float32)
         half = None if masks is None else np.zeros((len(c), masks.shape[1]), np.float32)
         for k in range(N_SECTORS):
@@ -217,6 +218,28 @@ def find_center(
         support, ring_support, n_far = _supports(el, best, r_min)
     return Center((float(best[0]), float(best[1])), support, n_far, float(step), ring_support,
                   prominence, stability)
+
+
+# The cosines of the sector edges of the upper half-plane, from 180 deg down (see _sectors).
+_SECTOR_COS = np.round(np.cos(np.pi * np.arange(N_SECTORS // 2, 0, -1) / (N_SECTORS // 2)),
+                       12).astype(np.float32)
+
+
+def _sectors(vx, vy, dist):
+    """The direction sector (0 .. N_SECTORS - 1, counted from -180 deg; or N_SECTORS, in no
+    sector, for a vector along -x) of the vectors ``vx, vy`` of lengths ``dist``: the same
+    bins as ``floor((atan2(vy, vx) + pi) / (2 pi / N_SECTORS))`` in float32, axes included
+    (the coarse grid and the pixels often share a row or a column), read off the cosine by
+    comparisons, which take a quarter of arctan2's time."""
+    cos = vx / np.maximum(dist, np.float32(1e-30))
+    n = N_SECTORS // 2
+    above = (cos > _SECTOR_COS[0]).view(np.int8).copy()  # edges below the cosine
+    for e in _SECTOR_COS[1:]:
+        above += cos > e
+    sector = np.where(vy >= 0, np.int8(2 * n) - above, above - np.int8(1))
+    # Straight up (vx 0, vy < 0) falls on an edge, which atan2 puts in the sector above it.
+    sector[(vx == 0) & (vy < 0)] = n // 2
+    return sector
 
 
 def _halves(pieces: np.ndarray, el, n: int) -> np.ndarray:

@@ -499,25 +499,32 @@ def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor, *, lobes: bool 
         prof = pol[:, min(c, n_r - 1)]
         rows_per_px = n_theta / (2 * math.pi * max(c, 1))
         # Crests closer than CREST_SEP are one crack seen by two filter scales.
-        ext = np.r_[prof[-pad:], prof, prof[:pad]]
+        ext = np.concatenate((prof[-pad:], prof, prof[:pad]))
         pk, pr = find_peaks(ext, height=CREST_HEIGHT * floor, prominence=0.5 * floor,
                             distance=max(1, int(round(CREST_SEP * rows_per_px))))
         hts = pr["peak_heights"]
         strong = hts >= 2.0 * floor
         if strong.any():
-            keep = hts >= peak_rel * float(np.median(hts[strong]))
+            keep = hts >= peak_rel * _median(hts[strong])
             if lobes:
                 # A filter's side lobe: a weak crest beside a much stronger one.
                 near = np.abs(pk[:, None] - pk[None, :]) <= LOBE_PX * rows_per_px
                 keep &= ~(near & (hts[None, :] > LOBE_RATIO * hts[:, None])).any(axis=1)
             pk, hts = pk[keep], hts[keep]
         pk = pk - pad
-        pk = np.unique(pk[(pk >= 0) & (pk < n_theta)])
-        band[pk, j] = 1
+        band[pk[(pk >= 0) & (pk < n_theta)], j] = 1
     # Let a crest drift by about a pixel of arc from one circle to the next (a curved crack, a
     # centre a pixel off) and stay one track.
     k = max(1, int(round(CREST_DRIFT * n_theta / (2 * math.pi * max(lo_c, 1)))))
     return cv2.dilate(band, np.ones((2 * k + 1, 1), np.uint8)), band.astype(bool)
+
+
+def _median(values: np.ndarray) -> float:
+    """``np.median`` of a 1-D array (the same number), without its overhead on the few
+    values of one circle's crests."""
+    v = np.sort(values)
+    n = len(v)
+    return float(v[n // 2]) if n % 2 else float((v[n // 2 - 1] + v[n // 2]) / 2)
 
 
 def _best_paths(s: np.ndarray, turn: float) -> np.ndarray:
@@ -678,9 +685,10 @@ def _tracks(band: np.ndarray, min_extent: float, link_gap: float = 0.0, link_row
     per = np.zeros((len(long), width))
     for i, c in enumerate(long):
         c0, c1 = int(cmin[c]), int(cmax[c])
-        ks = np.maximum(per_col[c, c0:c1 + 1], 1)
-        row = np.r_[np.full(c0, ks[0]), ks, np.full(width - c1 - 1, ks[-1])]
-        per[i] = median_filter(row.astype(float), size=PLATEAU_WIN, mode="nearest")
+        per[i, c0:c1 + 1] = np.maximum(per_col[c, c0:c1 + 1], 1)
+        per[i, :c0] = per[i, c0]
+        per[i, c1 + 1:] = per[i, c1]
+    per = median_filter(per, size=(1, PLATEAU_WIN), mode="nearest")
     total = per.sum(axis=0)
     change = np.r_[0, np.nonzero(np.diff(total))[0] + 1, width]
     run = int(np.argmax(np.diff(change)))

@@ -244,10 +244,10 @@ def crack_map(
         if s <= FINE_MAX:
             fine = strength if fine is None else np.maximum(fine, strength)
         better = strength > best
-        best = np.where(better, strength, best)
-        pol = np.where(better, np.where(bright >= dark, 1, -1), pol).astype(np.int8)
-        ux = np.where(better, sin_a, ux).astype(np.float32)
-        uy = np.where(better, cos_a, uy).astype(np.float32)
+        np.copyto(best, strength, where=better)
+        np.copyto(pol, np.where(bright >= dark, np.int8(1), np.int8(-1)), where=better)
+        np.copyto(ux, sin_a, where=better, casting="same_kind")
+        np.copyto(uy, cos_a, where=better, casting="same_kind")
     ridge = np.maximum(best, 0.0)
     fine = ridge if fine is None else np.maximum(fine, 0.0)
     # The borders of the image are edges of the filters' padding, not cracks.
