@@ -230,7 +230,12 @@ def _sectors(vx, vy, dist):
     sector, for a vector along -x) of the vectors ``vx, vy`` of lengths ``dist``: the same
     bins as ``floor((atan2(vy, vx) + pi) / (2 pi / N_SECTORS))`` in float32, axes included
     (the coarse grid and the pixels often share a row or a column), read off the cosine by
-    comparisons, which take a quarter of arctan2's time."""
+    comparisons, which take a quarter of arctan2's time.
+
+    The vectors along -x (a pixel straight left of a candidate, on its row) vote in no sector,
+    as they did with arctan2 (pi falls on the last edge). Giving them the last sector moved
+    the prominence of nearly every one of 120 dev crack maps slightly and one centre a long
+    way, so it waits for the photo benchmarks to be rerun with it."""
     cos = vx / np.maximum(dist, np.float32(1e-30))
     n = N_SECTORS // 2
     above = (cos > _SECTOR_COS[0]).view(np.int8).copy()  # edges below the cosine
