@@ -116,6 +116,29 @@ def test_busy_crack_free_scenes_are_not_stars(scene):
     m = analyze(getattr(skimage.data, scene)())
     assert not m.found
     assert m.reason and m.n_radial is None
+    # Warnings about a count that was not made would only confuse (all but "camera" had some,
+    # from the counting circles around the best point, before they were kept for stars).
+    assert m.warnings == []
+
+
+def test_overlay_of_a_photo_turned_down_draws_no_count(easy):
+    # A photo turned down shows the centre that was tried (a magenta cross) and no counting
+    # circle or crossing marks; a star shows them (red cross, yellow circle).
+    import skimage.data
+
+    from glassfrac.photo._overlay import TRIED, render_overlay
+
+    def pixels(pic, rgb):  # within 60 per channel: the anti-aliased 1 px circles blend
+        return int(np.all(np.abs(pic.astype(int) - rgb) <= 60, axis=-1).sum())
+
+    no = analyze(skimage.data.chelsea(), keep_debug=True)
+    assert not no.found and "counts" in no.debug
+    pic = render_overlay(no)
+    assert pixels(pic, TRIED) > 20
+    assert pixels(pic, (255, 230, 0)) == 0 and pixels(pic, (255, 40, 40)) == 0
+    star = render_overlay(analyze(easy[0], keep_debug=True))
+    assert pixels(star, TRIED) == 0
+    assert pixels(star, (255, 230, 0)) > 50 and pixels(star, (255, 0, 0)) > 20
 
 
 def test_an_impact_is_found_again_by_halves_of_its_cracks():

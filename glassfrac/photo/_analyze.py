@@ -334,7 +334,8 @@ def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug
     if keep_debug:
         m.debug["counts"] = counts
         m.debug["center"] = wc
-    m.warnings += counts.warnings
+    # The count's own warnings go with the count: a photo turned down below has none.
+    count_warnings = counts.warnings
     m.crushed_zone_radius_px = counts.crushed_radius / scale
     m.crossings = [(r / scale, n) for r, n in counts.profile]
     m.count_radius_px = float(counts.count_radius) / scale
@@ -395,6 +396,7 @@ def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug
         )
         return _done(m, t0)
     m.found = True
+    m.warnings += count_warnings
     m.n_radial = counts.n_radial
     m.n_radial_interval = counts.interval
     m.ring_radii_px = [r / scale for r in counts.ring_radii]

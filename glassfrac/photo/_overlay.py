@@ -4,7 +4,8 @@ Drawn on the dimmed working image: crack pixels coloured by what they counted as
 radial, blue ring, gray other), the centre (red cross), the crushed zone (orange circle), the
 counting circles (yellow) with a red dot at each crossing counted, the rings found (cyan), and
 a caption with the count, its interval and the warnings. Without a star, the caption gives the
-reason.
+reason, and only the centre that was tried is drawn (a magenta cross), the crack pixels
+coloured by how they lie around it.
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ import numpy as np
 from .._errors import GlassfracError
 
 __all__ = ["render_overlay", "write_overlay"]
+
+TRIED = (255, 0, 255)  # the cross of a centre that was tried, in a photo turned down
 
 
 def render_overlay(measurement) -> np.ndarray:
@@ -34,27 +37,31 @@ def render_overlay(measurement) -> np.ndarray:
     img = np.stack([base] * 3, axis=-1)
     img[cm.skeleton] = (150, 150, 150)
     counts = dbg.get("counts")
-    s = cm.scale
+    m = measurement
     if counts is not None:
         img[counts.ring_mask] = (60, 140, 255)
         img[counts.radial_mask] = (40, 220, 40)
         cx, cy = dbg["center"]
         c = (int(round(cx)), int(round(cy)))
-        # The counting annulus (thin) and the circle the count was read on, with its crossings.
-        for r in counts.count_radii[[0, -1]]:
-            cv2.circle(img, c, int(round(r)), (160, 150, 0), 1, cv2.LINE_AA)
-        cv2.circle(img, c, int(round(counts.count_radius)), (255, 230, 0), 1, cv2.LINE_AA)
-        for pts in counts.crossing_points:
-            for x, y in pts:
-                cv2.circle(img, (int(round(x)), int(round(y))), 3, (255, 40, 40), -1, cv2.LINE_AA)
-        if counts.crushed_radius > 0:
-            cv2.circle(img, c, int(round(counts.crushed_radius)), (255, 140, 0), 2, cv2.LINE_AA)
-        for r in counts.ring_radii:
-            cv2.circle(img, c, int(round(r)), (0, 230, 230), 1, cv2.LINE_AA)
+        if m.found:
+            # The counting annulus (thin) and the circle the count was read on, with its
+            # crossings. (A photo turned down has no count: its circles are not drawn.)
+            for r in counts.count_radii[[0, -1]]:
+                cv2.circle(img, c, int(round(r)), (160, 150, 0), 1, cv2.LINE_AA)
+            cv2.circle(img, c, int(round(counts.count_radius)), (255, 230, 0), 1, cv2.LINE_AA)
+            for pts in counts.crossing_points:
+                for x, y in pts:
+                    cv2.circle(img, (int(round(x)), int(round(y))), 3, (255, 40, 40), -1,
+                               cv2.LINE_AA)
+            if counts.crushed_radius > 0:
+                cv2.circle(img, c, int(round(counts.crushed_radius)), (255, 140, 0), 2,
+                           cv2.LINE_AA)
+            for r in counts.ring_radii:
+                cv2.circle(img, c, int(round(r)), (0, 230, 230), 1, cv2.LINE_AA)
         arm = max(6, int(0.015 * max(img.shape)))
-        cv2.line(img, (c[0] - arm, c[1]), (c[0] + arm, c[1]), (255, 0, 0), 2, cv2.LINE_AA)
-        cv2.line(img, (c[0], c[1] - arm), (c[0], c[1] + arm), (255, 0, 0), 2, cv2.LINE_AA)
-    m = measurement
+        colour = (255, 0, 0) if m.found else TRIED
+        cv2.line(img, (c[0] - arm, c[1]), (c[0] + arm, c[1]), colour, 2, cv2.LINE_AA)
+        cv2.line(img, (c[0], c[1] - arm), (c[0], c[1] + arm), colour, 2, cv2.LINE_AA)
     if m.found:
         lines = [
             f"radials: {m.n_radial} (range {m.n_radial_interval[0]}-{m.n_radial_interval[1]})"
@@ -65,6 +72,10 @@ def render_overlay(measurement) -> np.ndarray:
         ]
     else:
         lines = [f"NOT FOUND: {m.reason}"]
+        if counts is not None:
+            lines.append("the magenta cross: the " + ("given" if m.center_given else "best")
+                         + " centre, where no count was made (the cracks green where they "
+                         "point at it)")
     if m.dicing and m.dicing.get("count") is not None:
         lines.append(f"dicing: {m.dicing['count']:.1f} fragments in the sparsest 50x50 mm square")
     lines += [f"! {w}" for w in m.warnings]
@@ -80,7 +91,6 @@ def render_overlay(measurement) -> np.ndarray:
             cv2.putText(img, chunk, (10, y), cv2.FONT_HERSHEY_SIMPLEX, fs, (255, 255, 255), 1,
                         cv2.LINE_AA)
             y += int(24 * fs / 0.6)
-    del s
     return img
 
 
