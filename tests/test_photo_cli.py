@@ -53,3 +53,16 @@ def test_bad_flags(photo):
     assert res.exit_code == 2 and "X,Y" in res.stderr
     res = CliRunner().invoke(cli, ["analyze", str(path), "--px-per-mm", "-1"])
     assert res.exit_code == 2
+
+
+def test_a_photo_without_a_star_is_reported_not_counted(tmp_path):
+    # Not an error (the exit is 0): one line says why no count was made, with no warnings.
+    import numpy as np
+
+    path = tmp_path / "blank.png"
+    cv2.imwrite(str(path), np.full((300, 400), 128, np.uint8))
+    res = CliRunner().invoke(cli, ["analyze", str(path)])
+    assert res.exit_code == 0, res.output
+    assert res.stdout.strip() == (f"{path}: not counted: the photo is uniform (no contrast at "
+                                  "all): nothing to measure")
+    assert res.stderr == ""

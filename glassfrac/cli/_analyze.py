@@ -77,7 +77,7 @@ def analyze_cmd(photos, center, px_per_mm, as_json, overlay_dir, workers):
                     f"r = {rec['crushed_zone_radius_px']:.0f} px"
                 )
             else:
-                click.echo(f"{rec['file']}: no star found: {rec['reason']}")
+                click.echo(f"{rec['file']}: not counted: {rec['reason']}")
             for w in rec.get("warnings", []):
                 click.echo(f"{rec['file']}: warning: {w}", err=True)
     if as_json:
