@@ -120,6 +120,10 @@ class Measurement:
     on (in an annulus just outside the crushed zone, where the count holds over the widest
     range of radii). Tempered-glass results (``fragments``, ``dicing``) are present when asked for. ``debug`` holds the
     working-resolution maps for the overlay and is not part of :meth:`to_dict`.
+    With ``found`` False, ``reason`` says why; where the analysis got as far as a centre,
+    ``center_xy``, ``crossings``, ``crushed_zone_radius_px`` and ``count_radius_px`` are those
+    of the centre it tried and turned down (the overlay's magenta cross), and ``n_radial``,
+    ``n_radial_interval`` and the rings are None or empty.
     """
 
     file: str | None
