@@ -86,6 +86,17 @@ def star_pattern(seed: int, cap: Capacity):
     return generate(pp, key=jr.PRNGKey(seed), capacity=cap)
 
 
+def _centre_and_radius(m):
+    """The centre and count radius [photo px] of a measurement: its star's, or for a photo
+    turned down, those of the centre it tried (``Measurement.tried``); None where it got no
+    centre at all."""
+    if m.found:
+        return m.center_xy, m.count_radius_px
+    if m.tried is not None:
+        return m.tried["center_xy"], m.tried["count_radius_px"]
+    return None, None
+
+
 def where_lost(recs) -> dict[str, float]:
     """The share of photos at each step of the analysis where the count is won or lost: the
     centre more than 10 px off (whatever came of it), the centre right but no star reported
@@ -132,26 +143,28 @@ def main():
             img, truth = render_photo(pat, seed=seed, level=lv, size=(rows_, cols_))
             m = analyze(img)
             # Like with like: the truth is the crossings at the radius the analysis counted at
-            # (the count of cracks grows outwards as they branch); the renderer's fixed-radius
-            # figure is kept as truth_fixed_radius.
-            t_n = (truth_crossings(truth, m.count_radius_px) if m.count_radius_px is not None
+            # (the count of cracks grows outwards as they branch), or for a photo turned down,
+            # would have counted at; the renderer's fixed-radius figure is kept as
+            # truth_fixed_radius.
+            center_xy, count_radius = _centre_and_radius(m)
+            t_n = (truth_crossings(truth, count_radius) if count_radius is not None
                    else truth["n_radial"])
-            t_all = (truth_crossings(truth, m.count_radius_px, merge=False)
-                     if m.count_radius_px is not None else None)
+            t_all = (truth_crossings(truth, count_radius, merge=False)
+                     if count_radius is not None else None)
             rec = {"seed": seed, "truth": t_n, "truth_fixed_radius": truth["n_radial"],
                    "truth_all_crossings": t_all,
                    "rings_truth": truth["n_rings"], "visibility": truth["visibility"],
                    "found": m.found, "n": m.n_radial, "rings": m.n_rings, "seconds": m.seconds,
                    "interval": m.n_radial_interval, "warnings": m.warnings}
-            if m.center_xy is not None:
-                rec["center_err"] = float(np.hypot(*np.subtract(m.center_xy, truth["center_xy"])))
+            if center_xy is not None:
+                rec["center_err"] = float(np.hypot(*np.subtract(center_xy, truth["center_xy"])))
             if m.found and m.crushed_zone_radius_px:
                 rec["crushed_ratio"] = m.crushed_zone_radius_px / truth["crushed_zone_radius_px"]
             results[lv].append(rec)
             if lv in given:
                 mg = analyze(img, center=truth["center_xy"])
-                tg = (truth_crossings(truth, mg.count_radius_px) if mg.count_radius_px is not None
-                      else truth["n_radial"])
+                rg = _centre_and_radius(mg)[1]
+                tg = truth_crossings(truth, rg) if rg is not None else truth["n_radial"]
                 given[lv].append({"seed": seed, "truth": tg, "n": mg.n_radial, "found": mg.found})
         print(f"{i + 1}/{args.per_level} patterns, {time.time() - t0:.0f} s", flush=True)
     summary = {}

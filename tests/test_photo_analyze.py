@@ -119,6 +119,22 @@ def test_busy_crack_free_scenes_are_not_stars(scene):
     # Warnings about a count that was not made would only confuse (all but "camera" had some,
     # from the counting circles around the best point, before they were kept for stars).
     assert m.warnings == []
+    # Nor any figure of a star around the point it tried: that goes under "tried".
+    d = m.to_dict()
+    assert d["center_xy"] is None and d["center_support"] is None and d["crossings"] == []
+    assert d["crushed_zone_radius_px"] is None and d["count_radius_px"] is None
+    h, w = d["image_size"]
+    x, y = d["tried"]["center_xy"]
+    assert 0 <= x < w and 0 <= y < h and d["tried"]["count_radius_px"] > 0
+
+
+def test_a_star_has_no_tried_centre_and_a_photo_without_one_none(easy):
+    # "tried" is only for a centre that was turned down: a star has its figures in place, and
+    # a photo that got no centre at all (uniform) tries none.
+    d = analyze(easy[0]).to_dict()
+    assert d["found"] and d["tried"] is None and d["center_xy"] is not None
+    u = analyze(np.full((300, 400), 0.5, np.float32)).to_dict()
+    assert not u["found"] and u["tried"] is None and u["center_xy"] is None
 
 
 def test_overlay_of_a_photo_turned_down_draws_no_count(easy):

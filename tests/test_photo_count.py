@@ -25,16 +25,17 @@ def test_direction_sectors_are_the_arctan2_bins():
     vy = np.concatenate([ints[1], ints[1][::-1], ints[0], axes[1]])
     keep = (vx != 0) | (vy != 0)
     vx, vy = vx[keep], vy[keep]
-    want = ((np.arctan2(vy, vx) + np.float32(np.pi)) * np.float32(N_SECTORS / (2 * np.pi))
-            ).astype(np.int8)
+    want = np.minimum((np.arctan2(vy, vx) + np.float32(np.pi))
+                      * np.float32(N_SECTORS / (2 * np.pi)), N_SECTORS - 1).astype(np.int8)
     got = _sectors(vx, vy, np.sqrt(vx * vx + vy * vy))
     assert np.array_equal(got, want)
-    assert set(np.unique(got)) == set(range(N_SECTORS + 1))  # every sector, and -x in none
+    assert set(np.unique(got)) == set(range(N_SECTORS))  # every sector, -x in the last
+    assert (got[(vx < 0) & (vy == 0)] == N_SECTORS - 1).all()
     # Off the integer grid the two differ only at the sector edges, where float32 atan2 and
     # the cosine round differently (a few in 100 000).
     fx, fy = (rng.random((2, 200_000)) * 2600 - 1300).astype(np.float32)
-    want = ((np.arctan2(fy, fx) + np.float32(np.pi)) * np.float32(N_SECTORS / (2 * np.pi))
-            ).astype(np.int8)
+    want = np.minimum((np.arctan2(fy, fx) + np.float32(np.pi))
+                      * np.float32(N_SECTORS / (2 * np.pi)), N_SECTORS - 1).astype(np.int8)
     assert (_sectors(fx, fy, np.sqrt(fx * fx + fy * fy)) != want).mean() < 3e-4
 
 

@@ -120,10 +120,13 @@ class Measurement:
     on (in an annulus just outside the crushed zone, where the count holds over the widest
     range of radii). Tempered-glass results (``fragments``, ``dicing``) are present when asked for. ``debug`` holds the
     working-resolution maps for the overlay and is not part of :meth:`to_dict`.
-    With ``found`` False, ``reason`` says why; where the analysis got as far as a centre,
-    ``center_xy``, ``crossings``, ``crushed_zone_radius_px`` and ``count_radius_px`` are those
-    of the centre it tried and turned down (the overlay's magenta cross), and ``n_radial``,
-    ``n_radial_interval`` and the rings are None or empty.
+    With ``found`` False, ``reason`` says why, and every figure that belongs to a star is None
+    or empty: ``center_xy``, ``center_support``, ``n_radial``, ``n_radial_interval``, the
+    rings, ``crossings``, ``crushed_zone_radius_px`` and ``count_radius_px`` (a count around a
+    point that is no impact would be a made-up one). Where the analysis got as far as a centre
+    (found or given) and turned it down, ``tried`` says where: its ``center_xy``,
+    ``center_support``, ``crushed_zone_radius_px`` and ``count_radius_px`` (the overlay's
+    magenta cross); otherwise ``tried`` is None.
     """
 
     file: str | None
@@ -147,6 +150,7 @@ class Measurement:
     fragments: dict[str, Any] | None = None
     dicing: dict[str, Any] | None = None
     seconds: float | None = None
+    tried: dict[str, Any] | None = None
     debug: Any = dataclasses.field(default=None, repr=False, compare=False)
     # The working-resolution crack map while analyze decides on a second resolution.
     _crack_map: Any = dataclasses.field(default=None, repr=False, compare=False)
@@ -177,6 +181,13 @@ class Measurement:
             out["fragments"] = self.fragments
         if self.dicing is not None:
             out["dicing"] = self.dicing
+        t = self.tried
+        out["tried"] = None if t is None else {
+            "center_xy": [round(float(v), 2) for v in t["center_xy"]],
+            "center_support": None if t["center_support"] is None else round(t["center_support"], 3),
+            "crushed_zone_radius_px": None if t["crushed_zone_radius_px"] is None else round(t["crushed_zone_radius_px"], 1),
+            "count_radius_px": None if t["count_radius_px"] is None else round(t["count_radius_px"], 1),
+        }
         out["seconds"] = None if self.seconds is None else round(self.seconds, 3)
         return out
 
@@ -510,5 +521,15 @@ def _widest_visible_gap(counts, center, shape) -> float:
 
 
 def _done(m: Measurement, t0: float) -> Measurement:
+    if not m.found:
+        if m.center_xy is not None:
+            # A centre turned down: what was measured around it goes under ``tried``, so that
+            # no reader takes it for a star's.
+            m.tried = {"center_xy": m.center_xy, "center_support": m.center_support,
+                       "crushed_zone_radius_px": m.crushed_zone_radius_px,
+                       "count_radius_px": m.count_radius_px}
+        m.center_xy = m.center_support = None
+        m.crushed_zone_radius_px = m.count_radius_px = None
+        m.crossings = []
     m.seconds = time.perf_counter() - t0
     return m

@@ -226,22 +226,19 @@ _SECTOR_COS = np.round(np.cos(np.pi * np.arange(N_SECTORS // 2, 0, -1) / (N_SECT
 
 
 def _sectors(vx, vy, dist):
-    """The direction sector (0 .. N_SECTORS - 1, counted from -180 deg; or N_SECTORS, in no
-    sector, for a vector along -x) of the vectors ``vx, vy`` of lengths ``dist``: the same
-    bins as ``floor((atan2(vy, vx) + pi) / (2 pi / N_SECTORS))`` in float32, axes included
-    (the coarse grid and the pixels often share a row or a column), read off the cosine by
-    comparisons, which take a quarter of arctan2's time.
-
-    The vectors along -x (a pixel straight left of a candidate, on its row) vote in no sector,
-    as they did with arctan2 (pi falls on the last edge). Giving them the last sector moved
-    the prominence of nearly every one of 120 dev crack maps slightly and one centre a long
-    way, so it waits for the photo benchmarks to be rerun with it."""
+    """The direction sector (0 .. N_SECTORS - 1, counted from -180 deg) of the vectors
+    ``vx, vy`` of lengths ``dist``: the bins of ``floor((atan2(vy, vx) + pi) / (2 pi /
+    N_SECTORS))`` in float32, axes included (the coarse grid and the pixels often share a row
+    or a column), read off the cosine by comparisons, which take a quarter of arctan2's time.
+    A vector along -x (a pixel straight left of a candidate, on its row: atan2 gives pi, on the
+    last edge) is in the last sector, with the vectors just above it, not in none."""
     cos = vx / np.maximum(dist, np.float32(1e-30))
     n = N_SECTORS // 2
     above = (cos > _SECTOR_COS[0]).view(np.int8).copy()  # edges below the cosine
     for e in _SECTOR_COS[1:]:
         above += cos > e
-    sector = np.where(vy >= 0, np.int8(2 * n) - above, above - np.int8(1))
+    # (along -x no edge is below the cosine, which would give sector 2 n: the last one instead)
+    sector = np.where(vy >= 0, np.int8(2 * n) - np.maximum(above, np.int8(1)), above - np.int8(1))
     # Straight up (vx 0, vy < 0) falls on an edge, which atan2 puts in the sector above it.
     sector[(vx == 0) & (vy < 0)] = n // 2
     return sector
