@@ -146,3 +146,16 @@ def test_a_changed_analysis_does_not_reuse_the_cache(photo_set, tmp_path, monkey
     assert extract(rows[:1], cache_dir=cache, progress=False).from_cache == 1
     monkeypatch.setattr(ex, "analysis_fingerprint", lambda: "0" * 64)
     assert extract(rows[:1], cache_dir=cache, progress=False).computed == 1
+
+
+def test_a_photo_that_runs_out_of_memory_is_skipped_with_its_reason(photo_set, monkeypatch):
+    import glassfrac.photo
+
+    _, rows = photo_set
+
+    def analyze(path, **kw):
+        raise MemoryError
+
+    monkeypatch.setattr(glassfrac.photo, "analyze", analyze)
+    res = extract(rows[:1], progress=False)
+    assert len(res.skipped) == 1 and "not enough memory" in res.skipped[0].reason

@@ -53,6 +53,8 @@ def test_bad_flags(photo):
     assert res.exit_code == 2 and "X,Y" in res.stderr
     res = CliRunner().invoke(cli, ["analyze", str(path), "--px-per-mm", "-1"])
     assert res.exit_code == 2
+    res = CliRunner().invoke(cli, ["analyze", str(path), "--px-per-mm", "inf"])
+    assert res.exit_code == 2 and "a finite number > 0 px/mm, got inf" in res.stderr
 
 
 def test_a_photo_without_a_star_is_reported_not_counted(tmp_path):
@@ -66,3 +68,62 @@ def test_a_photo_without_a_star_is_reported_not_counted(tmp_path):
     assert res.stdout.strip() == (f"{path}: not counted: the photo is uniform (no contrast at "
                                   "all): nothing to measure")
     assert res.stderr == ""
+
+
+def test_overlays_of_photos_with_one_name_do_not_overwrite_each_other(tmp_path, photo):
+    path, _ = photo
+    for d in ("a", "b"):
+        (tmp_path / d).mkdir()
+        (tmp_path / d / "star.jpg").write_bytes(path.read_bytes())
+    ov = tmp_path / "ov"
+    res = CliRunner().invoke(cli, ["analyze", str(tmp_path / "a" / "star.jpg"),
+                                   str(tmp_path / "b" / "star.jpg"), "--json", "--overlay", str(ov)])
+    assert res.exit_code == 0, res.output
+    recs = json.loads(res.stdout)
+    assert [r["overlay"] for r in recs] == [str(ov / "star_overlay.png"), str(ov / "star-2_overlay.png")]
+    assert all((ov / n).is_file() for n in ("star_overlay.png", "star-2_overlay.png"))
+
+
+def test_an_overlay_that_cannot_be_written_is_an_error_and_the_others_go_on(tmp_path, photo):
+    path, truth = photo
+    other = tmp_path / "other.jpg"
+    other.write_bytes(path.read_bytes())
+    ov = tmp_path / "ov"
+    (ov / "star_overlay.png").mkdir(parents=True)  # a folder where the picture should go
+    res = CliRunner().invoke(cli, ["analyze", str(path), str(other), "--overlay", str(ov)])
+    assert res.exit_code == 2
+    assert "could not write the overlay" in res.stderr and "Traceback" not in res.stderr
+    lines = res.stdout.strip().splitlines()  # both photos were still analysed and reported
+    assert len(lines) == 2 and all(f"{truth['n_radial']} radial cracks" in ln for ln in lines)
+    assert (ov / "other_overlay.png").is_file()
+
+
+def test_a_failure_inside_one_analysis_is_reported_and_the_others_go_on(tmp_path, photo,
+                                                                       monkeypatch):
+    import glassfrac.photo
+    from glassfrac.photo import _load
+
+    path, _ = photo
+    real = glassfrac.photo.analyze
+
+    def analyze(p, **kw):
+        if p.endswith("bug.jpg"):
+            raise ZeroDivisionError("division by zero")
+        if p.endswith("huge.jpg"):
+            raise MemoryError
+        return real(p, **kw)
+
+    for name in ("bug.jpg", "huge.jpg"):
+        (tmp_path / name).write_bytes(path.read_bytes())
+    big = tmp_path / "big.jpg"
+    big.write_bytes(path.read_bytes())
+    monkeypatch.setattr(glassfrac.photo, "analyze", analyze)
+    monkeypatch.setattr(_load, "MAX_PHOTO_PIXELS", 100_000)  # the photo is 480 x 360 px
+    res = CliRunner().invoke(cli, ["analyze", str(tmp_path / "bug.jpg"), str(tmp_path / "huge.jpg"),
+                                   str(big), "--json", "--workers", "2"])
+    assert res.exit_code == 2 and "Traceback" not in res.stderr
+    recs = json.loads(res.stdout)
+    assert "internal error" in recs[0]["error"] and "ZeroDivisionError" in recs[0]["error"]
+    assert "not enough memory" in recs[1]["error"]
+    assert "480 x 360 px" in recs[2]["error"] and "up to 0 MP" in recs[2]["error"]
+    assert [r["found"] for r in recs] == [False] * 3

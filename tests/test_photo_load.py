@@ -70,3 +70,41 @@ def test_bad_files(tmp_path, pic):
         load_image(tmp_path / "cut.jpg")
     with pytest.raises(GlassfracError, match="shape"):
         to_gray(np.zeros((4, 4, 2)))
+
+
+def test_a_photo_over_the_pixel_limit_is_refused_before_it_is_decoded(tmp_path, pic, monkeypatch):
+    from glassfrac.photo import _load
+
+    cv2.imwrite(str(tmp_path / "p.png"), pic[:, :, ::-1])  # 60 x 40 px: 2400 pixels
+    decoded = []
+    real = cv2.imdecode
+    monkeypatch.setattr(cv2, "imdecode", lambda *a: decoded.append(1) or real(*a))
+    monkeypatch.setattr(_load, "MAX_PHOTO_PIXELS", 1000)
+    with pytest.raises(GlassfracError, match=r"60 x 40 px, 0 MP.*up to 0 MP.*at most 64% of its"):
+        load_image(tmp_path / "p.png")
+    assert decoded == []
+    monkeypatch.setattr(_load, "MAX_PHOTO_PIXELS", 2400)
+    assert load_image(tmp_path / "p.png").shape == (40, 60, 3) and decoded == [1]
+
+
+def test_pillows_decompression_bomb_limit_neither_warns_nor_leaks_its_error(tmp_path, pic,
+                                                                          monkeypatch):
+    # Pillow warns of a file over Image.MAX_IMAGE_PIXELS and refuses one over twice that (by
+    # default 89 and 179 MP) before giving its size: glassfrac's own limit decides instead.
+    import warnings
+
+    from glassfrac.photo import _load
+
+    cv2.imwrite(str(tmp_path / "p.png"), pic[:, :, ::-1])  # 2400 pixels
+    monkeypatch.setattr(Image, "MAX_IMAGE_PIXELS", 2000)  # warns, does not refuse
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        assert load_image(tmp_path / "p.png").shape == (40, 60, 3)
+    assert not [w for w in seen if issubclass(w.category, Image.DecompressionBombWarning)]
+    monkeypatch.setattr(Image, "MAX_IMAGE_PIXELS", 500)  # refuses: over 1000
+    monkeypatch.setattr(_load, "MAX_PHOTO_PIXELS", 1000)
+    with pytest.raises(GlassfracError, match=r"is 0 MP; glassfrac analyses photos of up to"):
+        load_image(tmp_path / "p.png")
+    monkeypatch.setattr(_load, "MAX_PHOTO_PIXELS", 10_000)  # a user's lower Pillow limit
+    with pytest.raises(GlassfracError, match="MAX_IMAGE_PIXELS is 500, set lower than"):
+        load_image(tmp_path / "p.png")

@@ -73,6 +73,10 @@ def _analyze(path: str, center, pixel_scale) -> dict[str, Any]:
                     pixel_scale=None if pixel_scale is None else 1.0 / pixel_scale)
     except GlassfracError as e:
         return {"found": False, "reason": str(e), "error": True}
+    except MemoryError:
+        return {"found": False, "error": True,
+                "reason": f"not enough memory to analyse photo {path!r}: use fewer --workers, "
+                          "or reduce the photo"}
     return m.to_dict()
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import click
@@ -24,20 +25,51 @@ def _center(ctx, param, value):
         ) from None
 
 
-def _one(path: str, center, pixel_scale, overlay_dir):
-    """Analyse one photo; a bad file becomes a record with an error, not an exception."""
+def _one(path: str, center, pixel_scale, overlay: Path | None):
+    """Analyse one photo (and write its overlay at ``overlay``): a bad file, a failure to
+    write the overlay, or any other failure becomes a record with an ``error``, not an
+    exception, so that the other photos of the call are still analysed and reported."""
     from ..photo import analyze, write_overlay
 
     try:
-        m = analyze(path, center=center, pixel_scale=pixel_scale, keep_debug=overlay_dir is not None)
+        m = analyze(path, center=center, pixel_scale=pixel_scale, keep_debug=overlay is not None)
     except GlassfracError as e:
         return {"file": path, "found": False, "error": str(e), "reason": str(e)}, True
+    except MemoryError:
+        e = (f"not enough memory to analyse photo {path!r}: analyse fewer photos at a time "
+             "(--workers), or reduce the photo")
+        return {"file": path, "found": False, "error": e, "reason": e}, True
+    except Exception as exc:  # a bug: reported, and the other photos go on
+        e = (f"internal error while analysing photo {path!r} ({type(exc).__name__}: {exc}); "
+             "please report it with the photo")
+        return {"file": path, "found": False, "error": e, "reason": e}, True
     rec = m.to_dict()
-    if overlay_dir is not None and m.debug is not None:
-        out = Path(overlay_dir) / (Path(path).stem + "_overlay.png")
-        write_overlay(m, out)
-        rec["overlay"] = str(out)
+    if overlay is not None and m.debug is not None:
+        try:
+            write_overlay(m, overlay)
+        except GlassfracError as e:
+            rec["error"] = str(e)
+            return rec, True
+        rec["overlay"] = str(overlay)
     return rec, False
+
+
+def _overlay_paths(photos, overlay_dir) -> list[Path | None]:
+    """Where each photo's overlay goes: ``<stem>_overlay.png`` in ``overlay_dir``, and for a
+    stem that an earlier photo of the call has (``a/0001.jpg`` and ``b/0001.jpg``)
+    ``<stem>-2_overlay.png``, ``-3``, ..., so that no overlay of the call overwrites another."""
+    if overlay_dir is None:
+        return [None] * len(photos)
+    out, seen = [], set()
+    for p in photos:
+        stem, k = Path(p).stem, 1
+        name = f"{stem}_overlay.png"
+        while name in seen:
+            k += 1
+            name = f"{stem}-{k}_overlay.png"
+        seen.add(name)
+        out.append(Path(overlay_dir) / name)
+    return out
 
 
 @click.command("analyze")
@@ -52,22 +84,24 @@ def analyze_cmd(photos, center, px_per_mm, as_json, overlay_dir, workers):
     """Measure radial cracks, crossing profile, rings and the crushed zone in PHOTO files."""
     from concurrent.futures import ThreadPoolExecutor
 
-    if px_per_mm is not None and not px_per_mm > 0:
-        raise click.BadParameter(f"must be > 0 px/mm, got {px_per_mm:g}", param_hint="--px-per-mm")
+    if px_per_mm is not None and not (math.isfinite(px_per_mm) and px_per_mm > 0):
+        raise click.BadParameter(f"must be a finite number > 0 px/mm, got {px_per_mm:g}",
+                                 param_hint="--px-per-mm")
     if workers < 1:
         raise click.BadParameter(f"must be >= 1, got {workers}", param_hint="--workers")
     if overlay_dir is not None:
         Path(overlay_dir).mkdir(parents=True, exist_ok=True)
     scale = None if px_per_mm is None else px_per_mm * 1000.0
     # OpenCV and NumPy release the GIL in their heavy loops, so threads share the cores.
+    overlays = _overlay_paths(photos, overlay_dir)
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        results = list(pool.map(lambda p: _one(p, center, scale, overlay_dir), photos))
+        results = list(pool.map(lambda p, o: _one(p, center, scale, o), photos, overlays))
     failed = 0
     for rec, bad in results:
         if bad:
             failed += 1
             click.echo(f"glassfrac: error: {rec['error']}", err=True)
-        elif not as_json:
+        if "n_radial" in rec and not as_json:  # analysed (its overlay may have failed)
             if rec["found"]:
                 lo, hi = rec["n_radial_interval"]
                 cx, cy = rec["center_xy"]

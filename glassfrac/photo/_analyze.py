@@ -172,7 +172,7 @@ class Measurement:
             "crushed_zone_radius_px": None if self.crushed_zone_radius_px is None else round(self.crushed_zone_radius_px, 1),
             "count_radius_px": None if self.count_radius_px is None else round(self.count_radius_px, 1),
             "crack_width_px": None if self.crack_width_px is None else round(self.crack_width_px, 2),
-        "warnings": list(self.warnings),
+            "warnings": list(self.warnings),
             "image_size": None if self.image_size is None else list(self.image_size),
             "working_scale": self.working_scale,
             "px_per_mm": None if self.pixel_scale is None else self.pixel_scale / 1000.0,
@@ -292,7 +292,7 @@ def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug
     t0 = time.perf_counter()
     gray = to_gray(image)
     if pixel_scale is not None and not (math.isfinite(pixel_scale) and pixel_scale > 0):
-        raise GlassfracError(f"pixel_scale must be > 0 px/m, got {pixel_scale!r}")
+        raise GlassfracError(f"pixel_scale must be a finite number > 0 px/m, got {pixel_scale!r}")
     h0, w0 = gray.shape
     if center is not None:
         cx, cy = (float(v) for v in center)

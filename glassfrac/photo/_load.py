@@ -1,14 +1,19 @@
 """Reading photographs: decode any common image file the way a camera meant it to be seen.
 
 OpenCV decodes the pixels (8 and 16 bit, gray, RGB, RGBA, as stored); Pillow reads only the
-EXIF orientation tag, and decides whether a file whose end marker is missing is truncated (it
+header (the size, checked against MAX_PHOTO_PIXELS before any pixel is decoded, and the EXIF
+orientation tag), and decides whether a file whose end marker is missing is truncated (it
 refuses truncated data, where OpenCV silently fills the rest with gray). Errors are
 :class:`GlassfracError` with the file name, what was expected and what to do.
 """
 
 from __future__ import annotations
 
+import contextlib
 import io
+import math
+import re
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +24,12 @@ __all__ = ["load_image", "to_gray"]
 
 _JPEG_EOI = b"\xff\xd9"
 _PNG_IEND = b"IEND\xaeB`\x82"
+# The largest photo read [pixels]. The analysis holds about 30 bytes per pixel at its peak (a
+# 108 MP JPEG took 3.1 GB and 11 s on the 2-core test machine), and it works at 1024 px on the
+# long side whatever the photo's size, so a bigger file gains nothing but the memory it
+# takes. 160 MP passes the largest camera photos (151 MP) and stays under the size at which
+# Pillow refuses a file as a decompression bomb (179 MP by default).
+MAX_PHOTO_PIXELS = 160_000_000
 
 
 def load_image(path: str | Path) -> np.ndarray:
@@ -37,6 +48,9 @@ def load_image(path: str | Path) -> np.ndarray:
     data = path.read_bytes()
     if not data:
         raise GlassfracError(f"photo {str(path)!r} is empty (0 bytes); expected an image file")
+    size, orientation = _header(path, data)
+    if size is not None:
+        _check_size(path, size[0] * size[1], size)
     buf = np.frombuffer(data, np.uint8)
     image = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
     _check_complete(path, data)
@@ -45,6 +59,8 @@ def load_image(path: str | Path) -> np.ndarray:
             f"photo {str(path)!r} is not an image OpenCV can read (expected JPEG, PNG, TIFF, "
             f"BMP or WebP; the file starts with {data[:8]!r})"
         )
+    if size is None:  # a file Pillow cannot read: its size is known only now
+        _check_size(path, image.shape[0] * image.shape[1], (image.shape[1], image.shape[0]))
     if image.ndim == 3:
         if image.shape[2] == 1:
             image = image[:, :, 0]
@@ -52,7 +68,20 @@ def load_image(path: str | Path) -> np.ndarray:
             image = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
         elif image.shape[2] == 4:
             image = cv2.cvtColor(image, cv2.COLOR_BGRA2RGBA)
-    return np.ascontiguousarray(_orient(image, _exif_orientation(data)))
+    return np.ascontiguousarray(_orient(image, orientation))
+
+
+def _check_size(path: Path, pixels: int, size: tuple[int, int] | None = None) -> None:
+    """Refuse a photo of more than MAX_PHOTO_PIXELS ``pixels`` (``size``: width, height, where
+    known), saying how to make it fit."""
+    if pixels > MAX_PHOTO_PIXELS:
+        dims = f"{size[0]} x {size[1]} px, " if size else ""
+        raise GlassfracError(
+            f"photo {str(path)!r} is {dims}{pixels / 1e6:.0f} MP; glassfrac analyses "
+            f"photos of up to {MAX_PHOTO_PIXELS / 1e6:.0f} MP (it works at 1024 px on the long "
+            f"side, and a bigger photo only takes memory): reduce it first, to at most "
+            f"{math.floor(100 * math.sqrt(MAX_PHOTO_PIXELS / pixels))}% of its width and height"
+        )
 
 
 def _check_complete(path: Path, data: bytes) -> None:
@@ -69,7 +98,7 @@ def _check_complete(path: Path, data: bytes) -> None:
     from PIL import Image
 
     try:
-        with Image.open(io.BytesIO(data)) as im:
+        with _pillow_quiet(), Image.open(io.BytesIO(data)) as im:
             im.load()
     except (OSError, SyntaxError, ValueError) as e:
         raise GlassfracError(
@@ -78,14 +107,44 @@ def _check_complete(path: Path, data: bytes) -> None:
         ) from None
 
 
-def _exif_orientation(data: bytes) -> int:
+@contextlib.contextmanager
+def _pillow_quiet():
+    """A context in which Pillow's warning of a decompression bomb (a file of over 89 MP) is
+    not shown: the size is checked here (MAX_PHOTO_PIXELS)."""
+    from PIL import Image
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+        yield
+
+
+def _header(path: Path, data: bytes) -> tuple[tuple[int, int] | None, int]:
+    """The image's (width, height) from its header, None where Pillow cannot read the file,
+    and its EXIF orientation (1 without one)."""
     from PIL import Image, UnidentifiedImageError
 
     try:
-        with Image.open(io.BytesIO(data)) as im:
-            return int(im.getexif().get(0x0112, 1) or 1)
+        with _pillow_quiet(), Image.open(io.BytesIO(data)) as im:
+            size = (int(im.size[0]), int(im.size[1]))
+            try:
+                orientation = int(im.getexif().get(0x0112, 1) or 1)
+            except (OSError, ValueError, SyntaxError, TypeError):
+                orientation = 1
+            return size, orientation
+    except Image.DecompressionBombError as e:
+        # Pillow refuses a file of more than twice its Image.MAX_IMAGE_PIXELS before it
+        # gives the size; the message holds the number of pixels.
+        found = re.search(r"\((\d+) pixels\)", str(e))
+        pixels = int(found.group(1)) if found else None
+        if pixels is not None and pixels > MAX_PHOTO_PIXELS:
+            _check_size(path, pixels)
+        raise GlassfracError(
+            f"photo {str(path)!r} is too large for Pillow's limit ({e}; its "
+            f"PIL.Image.MAX_IMAGE_PIXELS is {Image.MAX_IMAGE_PIXELS}, set lower than glassfrac's "
+            f"{MAX_PHOTO_PIXELS}): reduce the photo, or raise that limit"
+        ) from None
     except (UnidentifiedImageError, OSError, ValueError, SyntaxError):
-        return 1
+        return None, 1
 
 
 def _orient(image: np.ndarray, orientation: int) -> np.ndarray:
