@@ -2,15 +2,26 @@
 
 Each stage of the data flow adds a section (a function taking the output folder and returning
 Markdown) to :data:`SECTIONS`; ``glassfrac demo`` runs them in order and writes ``report.md``.
+
+The output folder is new, empty or an earlier demo's (``make demo`` twice in a row): the
+sections write into a temporary folder inside it, and only when all have run are their files
+moved over the earlier demo's, so a failed run leaves the folder as it was. Other files in it
+are kept; a folder holding anything else is refused, so the demo never writes over user files.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import shutil
+import tempfile
 from pathlib import Path
 from typing import Callable
 
 import click
+
+from ._errors import GlassfracError
+from ._paths import check_output_folder
 
 # (material preset, thickness [m], speed [m/s], impactor mass [kg], diameter [m], label)
 IMPACTS = [
@@ -279,13 +290,87 @@ SECTIONS: list[Callable[[Path], str]] = [
 ]
 
 
+REPORT_TITLE = "# glassfrac demo"
+# The folders the sections write into (a file of one of these names would block them).
+SUBFOLDERS = ("calibration", "fracture", "scene")
+_TMP_PREFIX = ".glassfrac-demo-"
+
+
+def _is_demo_output(outdir: Path) -> bool:
+    try:
+        with (outdir / "report.md").open(encoding="utf-8", errors="replace") as f:
+            return f.readline().rstrip("\n") == REPORT_TITLE
+    except OSError:  # none, or a folder of that name
+        return False
+
+
+def check_demo_folder(outdir: str | Path) -> Path:
+    """Refuse, before any work, an output folder the demo could not fill or should not touch.
+
+    It must be given (``""`` would be the current folder), be a folder or creatable as one, be
+    writable, and be new, empty or an earlier demo's output (its ``report.md`` starts with the
+    demo's title); in an earlier demo's folder, its subfolders must still be folders.
+    """
+    outdir = check_output_folder(outdir, "demo output folder", "demo-output")
+    if outdir.exists():
+        # A temporary folder left by a killed run does not make the folder anyone else's.
+        entries = [e for e in outdir.iterdir() if not e.name.startswith(_TMP_PREFIX)]
+        if entries and not _is_demo_output(outdir):
+            raise GlassfracError(
+                f"demo output folder {str(outdir)!r} is not empty and is not an earlier demo's "
+                "output (no report.md from `glassfrac demo`); give a new or empty folder, so "
+                "that no file of yours is overwritten")
+        for name in SUBFOLDERS:
+            if (outdir / name).exists() and not (outdir / name).is_dir():
+                raise GlassfracError(f"{outdir / name} is not a folder, but the demo writes "
+                                     "into it; move it away or give another output folder")
+    return outdir
+
+
+def _move_into(tmp: Path, outdir: Path) -> None:
+    """Move every file under ``tmp`` to the same place under ``outdir``, report.md last,
+    after checking that none would land on a folder (so a clash moves nothing)."""
+    files = sorted((p for p in tmp.rglob("*") if p.is_file()),
+                   key=lambda p: (p.relative_to(tmp) == Path("report.md"), str(p)))
+    for f in files:
+        rel = f.relative_to(tmp)
+        blockers = [outdir / d for d in rel.parents[:-1] if (outdir / d).exists()
+                    and not (outdir / d).is_dir()]
+        if (outdir / rel).exists() and not (outdir / rel).is_file():
+            blockers.append(outdir / rel)
+        if blockers:
+            raise GlassfracError(f"{blockers[0]} is in the way of the demo's {rel}; move it "
+                                 "away and run the demo again (nothing was replaced)")
+    for f in files:
+        dest = outdir / f.relative_to(tmp)
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(f, dest)
+
+
 def run_demo(outdir: str | Path) -> Path:
-    """Run every demo section into ``outdir`` (created if needed) and return the report path."""
-    outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
-    parts = ["# glassfrac demo", "", "Everything below was computed from embedded defaults."]
-    for section in SECTIONS:
-        parts += ["", section(outdir)]
-    report = outdir / "report.md"
-    report.write_text("\n".join(parts) + "\n")
-    return report
+    """Run every demo section into ``outdir`` (created if needed; new, empty or an earlier
+    demo's output folder, whose demo files are replaced) and return the report path."""
+    outdir = check_demo_folder(outdir)
+    created = not outdir.exists()
+    try:
+        outdir.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=_TMP_PREFIX, dir=outdir))
+    except OSError as e:
+        raise GlassfracError(f"cannot create demo output folder {str(outdir)!r} "
+                             f"({e.strerror})") from None
+    try:
+        parts = [REPORT_TITLE, "", "Everything below was computed from embedded defaults."]
+        for section in SECTIONS:
+            parts += ["", section(tmp)]
+        (tmp / "report.md").write_text("\n".join(parts) + "\n")
+        _move_into(tmp, outdir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if created:
+            try:
+                outdir.rmdir()  # only if still empty: leave no folder a failed run made
+            except OSError:
+                pass
+        raise
+    shutil.rmtree(tmp, ignore_errors=True)
+    return outdir / "report.md"

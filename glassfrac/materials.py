@@ -110,6 +110,12 @@ class Material(eqx.Module):
     @classmethod
     def from_toughness(cls, *, youngs_modulus, toughness, **kwargs) -> "Material":
         """A material whose fracture energy is K_Ic^2 / E from its toughness K_Ic [Pa m^0.5]."""
+        k = _concrete(toughness)
+        # K^2 drops the sign, so Gamma's own check cannot see a negative K: checked here.
+        if k is not None and not (math.isfinite(k) and k > 0):
+            raise GlassfracError(
+                f"Material {kwargs.get('name', 'custom')!r}: {_TOUGHNESS_RULE}, got {k!r}"
+            )
         return cls(
             youngs_modulus=youngs_modulus,
             fracture_energy=toughness**2 / youngs_modulus,
@@ -230,16 +236,33 @@ def preset_warning(name: str) -> str | None:
     return _lookup(name).warning
 
 
+# Toughness is no field (a Material keeps Gamma = K^2 / E) but is read like one.
+_TOUGHNESS = ("toughness", "fracture toughness K_Ic")
+_TOUGHNESS_RULE = ("toughness (fracture toughness K_Ic) must be a finite number > 0 Pa*m^0.5, "
+                   "e.g. '0.76 MPa*m^0.5' for soda-lime glass")
+
+
 def _parse_property(field: str, value: Any, origin: str) -> float:
-    kind, label = _FIELDS[field]
+    kind, label = _TOUGHNESS if field == "toughness" else _FIELDS[field]
     if isinstance(value, str) and kind:
         return parse_quantity(value, kind, name=f"{origin}: {field}")
+    if isinstance(value, str):
+        # The dimensionless Poisson ratio as text, as every cell of a CSV manifest is.
+        try:
+            return float(value)
+        except ValueError:
+            raise GlassfracError(
+                f"{origin}: {field} ({label}) must be a plain number such as 0.22, got {value!r}"
+            ) from None
     if isinstance(value, bool) or not isinstance(value, (int, float)):
+        expected = "a number in SI units or a string with a unit" if kind else "a number"
+        raise GlassfracError(f"{origin}: {field} ({label}) must be {expected}, got {value!r}")
+    try:
+        return float(value)
+    except OverflowError:  # an integer of hundreds of digits
         raise GlassfracError(
-            f"{origin}: {field} ({label}) must be a number in SI units or a string with a "
-            f"unit, got {value!r}"
-        )
-    return float(value)
+            f"{origin}: {field} ({label}) is too large, got an integer of {len(str(value))} digits"
+        ) from None
 
 
 def material_from_mapping(data: dict[str, Any], *, origin: str = "material") -> Material:
@@ -256,24 +279,29 @@ def material_from_mapping(data: dict[str, Any], *, origin: str = "material") -> 
             f"{origin}: unknown key(s) {', '.join(unknown)}; expected some of {sorted(allowed)}"
         )
     base = data.pop("base", None)
+    if "name" in data and not isinstance(data["name"], str):
+        # str() would make a JSON null the name "None".
+        raise GlassfracError(
+            f"{origin}: name must be a string such as \"my glass\", got {data['name']!r}"
+        )
     name = str(data.pop("name", base or "custom"))
     fields: dict[str, float] = {}
     if base is not None:
         b = _lookup(str(base)).material
         fields = {f: float(getattr(b, f)) for f in _FIELDS}
+    has_toughness = "toughness" in data  # a null is refused below, like a null of a field
     toughness = data.pop("toughness", None)
     for field, value in data.items():
         fields[field] = _parse_property(field, value, origin)
-    if toughness is not None:
+    if has_toughness:
         if "fracture_energy" in data:
             raise GlassfracError(
                 f"{origin}: give either fracture_energy or toughness, not both"
             )
-        k = (
-            parse_quantity(toughness, "toughness", name=f"{origin}: toughness")
-            if isinstance(toughness, str)
-            else float(toughness)
-        )
+        k = _parse_property("toughness", toughness, origin)
+        # K^2 drops the sign, so the check of Gamma cannot see a negative K: checked here.
+        if not (math.isfinite(k) and k > 0):
+            raise GlassfracError(f"{origin}: {_TOUGHNESS_RULE}, got {toughness!r}")
         if "youngs_modulus" not in fields:
             raise GlassfracError(f"{origin}: toughness needs youngs_modulus to give Gamma")
         fields["fracture_energy"] = k**2 / fields["youngs_modulus"]
@@ -303,7 +331,9 @@ def load_material(path: str | Path) -> Material:
                 f"material file {str(path)!r}: expected a .toml or .json file, got "
                 f"{path.suffix or 'no extension'!r}"
             )
-    except (tomllib.TOMLDecodeError, json.JSONDecodeError, UnicodeDecodeError) as e:
+    except GlassfracError:
+        raise
+    except ValueError as e:  # TOML, JSON or UTF-8 errors, or an integer of over 4300 digits
         raise GlassfracError(f"material file {str(path)!r} could not be parsed: {e}") from None
     if not isinstance(data, dict):
         raise GlassfracError(f"material file {str(path)!r}: expected a table of properties")

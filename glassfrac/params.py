@@ -281,7 +281,10 @@ def pattern_params(
     reach = float(overrides.get("terminate_distance", terminate_distance)) if terminate else (
         0.5 * min(width, height)
     )
-    n_rings = 0 if r0 > reach else int(math.floor(math.log(reach / r0) / math.log(growth))) + 1
+    if not (0 < r0 < math.inf and 1 < growth < math.inf):
+        n_rings = 0  # PatternParams below refuses the ring radius or growth, saying why
+    else:
+        n_rings = 0 if r0 > reach else int(math.floor(math.log(reach / r0) / math.log(growth))) + 1
 
     defaults = dict(
         n_radial=n_radial,

@@ -91,6 +91,12 @@ def test_several_timed_impacts(tmp_path):
         (["--pane", "1m,0m"], "must be > 0"),
         (["--ring-radius", "3"], "has no unit"),
         (["--thickness", "4kg"], "which is a mass"),
+        (["--ring-radius", "0m"], "ring_radius must be > 0 m"),
+        (["--radials", "1000000000"], "million crack points"),
+        (["--rings", "1000000000"], "million crack points"),
+        (["--step", "1um"], "give fewer radials or rings, or a longer step"),
+        (["--seed", "4294967296"], "0<=x<=4294967295"),
+        (["--seed", "-1"], "0<=x<=4294967295"),
     ],
 )
 def test_bad_input(tmp_path, args, message):
@@ -117,3 +123,36 @@ def test_bad_impacts_file(tmp_path):
     assert code == 2 and "unknown key 'radials'" in err
     code, _, err = run(*FAST, "--impacts", str(tmp_path / "none.yaml"), "-o", str(tmp_path / "p.json"))
     assert code == 2 and "does not exist" in err
+
+
+def test_bad_output_paths_and_inputs_are_never_overwritten(tmp_path):
+    (tmp_path / "afile.txt").write_text("x")
+    code, _, err = run(*FAST, "-o", str(tmp_path / "afile.txt" / "p.svg"))
+    assert code == 2 and "is a file, not a folder" in err
+    (tmp_path / "d.svg").mkdir()
+    code, _, err = run(*FAST, "-o", str(tmp_path / "d.svg"), "--force")
+    assert code == 2 and "is a folder" in err
+    imp = tmp_path / "imp.json"
+    imp.write_text('[{"position": "0.1m,0.1m"}]')
+    before = imp.read_bytes()
+    code, _, err = run(*FAST, "--impacts", str(imp), "-o", str(imp), "--force")
+    assert code == 2 and "is an input of this command" in err and imp.read_bytes() == before
+    code, _, err = run(*FAST, "--impacts", str(imp), "--impact", "0.1m,0.1m",
+                       "-o", str(tmp_path / "p.json"))
+    assert code == 2 and "either --impact or --impacts" in err
+
+
+@pytest.mark.parametrize("row, message", [
+    ("{position: 5}", "position must be 'x,y', got 5"),
+    ("{position: null}", "position must be 'x,y', got None"),
+    ("{position: '0.1m,0.1m', n_radial: ten}", "n_radial must be a whole number, got 'ten'"),
+    ("{position: '0.1m,0.1m', n_radial: .nan}", "n_radial must be a whole number, got nan"),
+    ("{position: '0.1m,0.1m', terminate: yes please}", "terminate must be true or false"),
+    ("{position: '0.1m,0.1m', jaggedness: true}", "jaggedness must be a finite number, got True"),
+    ("{position: '0.1m,0.1m', ring_growth: 0.5}", "ring_growth must be > 1, got 0.5"),
+])
+def test_bad_values_in_an_impacts_file(tmp_path, row, message):
+    f = tmp_path / "i.yaml"
+    f.write_text(f"- {row}\n")
+    code, _, err = run(*FAST, "--impacts", str(f), "-o", str(tmp_path / "p.json"))
+    assert code == 2 and message in err and "Traceback" not in err, err

@@ -51,6 +51,8 @@ def test_fracture_mesh_file_to_usda(tmp_path):
 @pytest.mark.parametrize("args, message", [
     (["--impact", "0,0,0.3", "--velocity", "0,0,-8"], "off the mesh surface"),
     (["--impact", "0,0,3mm", "--velocity", "8,0,0"], "tangent"),
+    (["--impact", "0,0,3mm", "--velocity", "0,0,8"], "points out of the glass"),
+    (["--impact", "0,0,3mm", "--velocity", "0,0,-8", "--seed", "4294967296"], "0<=x<=4294967295"),
     (["--impact", "0,0,3mm", "--velocity", "0,0,-8", "-o", "x.fbx"], "expected a file ending"),
     (["--impact", "0,0", "--velocity", "0,0,-8"], "expected 3 comma-separated"),
 ])
@@ -81,3 +83,41 @@ def test_open_mesh_and_existing_output(tmp_path):
     r = CliRunner().invoke(cli, ["fracture", "--impact", "0,0,0", "--velocity", "0,0,-1",
                                  "-o", str(tmp_path / "a.glb")])
     assert r.exit_code == 2 and "MESH" in r.stderr
+
+
+def test_bad_mesh_files_and_outputs_that_are_inputs(tmp_path):
+    box = trimesh.creation.box(extents=(0.3, 0.2, 0.006))
+    src = tmp_path / "in.obj"
+    box.export(src)
+    before = src.read_bytes()
+    hit = ["--impact", "0,0,3mm", "--velocity", "0,0,-10", *FLAGS]
+    r = CliRunner().invoke(cli, ["fracture", str(src), *hit, "-o", str(src), "--force"])
+    assert r.exit_code == 2 and "is an input of this command" in r.stderr
+    assert src.read_bytes() == before
+    (tmp_path / "afile.txt").write_text("x")
+    r = CliRunner().invoke(cli, ["fracture", str(src), *hit, "-o", str(tmp_path / "a.glb"),
+                                 "--preview", str(tmp_path / "afile.txt" / "p.png")])
+    assert r.exit_code == 2 and "is a file, not a folder" in r.stderr
+    assert not (tmp_path / "a.glb").exists()  # refused before anything was written
+    lines = src.read_text().splitlines()
+    i = next(k for k, ln in enumerate(lines) if ln.startswith("v "))
+    lines[i] = "v nan " + " ".join(lines[i].split()[2:])
+    (tmp_path / "nan.obj").write_text("\n".join(lines) + "\n")
+    r = CliRunner().invoke(cli, ["fracture", str(tmp_path / "nan.obj"), *hit,
+                                 "-o", str(tmp_path / "n.glb")])
+    assert r.exit_code == 2 and "1 vertices with NaN or infinite coordinates" in r.stderr
+    box.export(tmp_path / "whole.stl")
+    data = (tmp_path / "whole.stl").read_bytes()
+    (tmp_path / "cut.stl").write_bytes(data[: len(data) // 2])
+    r = CliRunner().invoke(cli, ["fracture", str(tmp_path / "cut.stl"), *hit,
+                                 "-o", str(tmp_path / "c.glb")])
+    assert r.exit_code == 2 and "not a valid STL file" in r.stderr, r.stderr
+    assert "Traceback" not in r.output
+
+
+def test_a_hit_that_cuts_one_piece_only_is_warned_of(tmp_path):
+    # On a pane's edge the pattern lies in the edge's plane and cuts nothing across the pane.
+    r = CliRunner().invoke(cli, ["fracture", "--pane", "0.6m,0.5m,6mm", *FLAGS, "--impact",
+                                 "0.3,0,0", "--velocity", "-10,0,0", "-o", str(tmp_path / "e.glb")])
+    assert r.exit_code == 0, r.output
+    assert "warning: the cracks cut the mesh into one piece only" in r.stderr

@@ -23,7 +23,8 @@ from typing import Any
 from .._errors import GlassfracError
 from ._manifest import ManifestRow, SkippedRow
 
-__all__ = ["ExtractionResult", "analysis_fingerprint", "extract", "file_sha256", "cache_key"]
+__all__ = ["ExtractionResult", "analysis_fingerprint", "check_scheduler", "extract", "file_sha256",
+           "cache_key"]
 
 
 def file_sha256(path: str | Path) -> str:
@@ -44,6 +45,21 @@ def analysis_fingerprint() -> str:
         if path.name != "synth.py":
             h.update(path.name.encode() + b"\0" + path.read_bytes())
     return h.hexdigest()
+
+
+def check_scheduler(address: str) -> str:
+    """Refuse a Dask scheduler address not of the form ``[PROTOCOL://]HOST:PORT`` before any
+    work: Dask's own error for one ("missing port number") is a ValueError traceback, raised
+    only once the photos are hashed."""
+    text = str(address).strip()
+    scheme, sep, rest = text.rpartition("://")
+    if scheme == "inproc":  # a cluster in this process (LocalCluster(processes=False)): no port
+        return text
+    host, _, port = rest.rpartition(":")
+    if (sep and not scheme.isalnum()) or not host or not (port.isdigit() and 0 < int(port) < 65536):
+        raise GlassfracError(f"--scheduler: expected a Dask scheduler address tcp://HOST:PORT "
+                             f"such as 'tcp://10.0.0.5:8786', got {address!r}")
+    return text
 
 
 def _settings(row: ManifestRow) -> dict[str, Any]:
@@ -112,6 +128,8 @@ def extract(rows: list[ManifestRow], *, workers: int = 1, cache_dir: str | Path 
     """
     if workers < 1:
         raise GlassfracError(f"--workers must be >= 1, got {workers}")
+    if scheduler is not None:
+        scheduler = check_scheduler(scheduler)
     todo = [r for r in rows if r.photo is not None]
     cache = Path(cache_dir) if cache_dir is not None else None
     if cache is not None:
@@ -153,7 +171,7 @@ def extract(rows: list[ManifestRow], *, workers: int = 1, cache_dir: str | Path 
             raise GlassfracError("--scheduler needs Dask: pip install 'dask[distributed]'") from None
         try:
             client = Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError) as e:
+        except (OSError, TimeoutError, ValueError) as e:  # ValueError: an address Dask refuses
             raise GlassfracError(f"cannot reach the Dask scheduler at {scheduler!r} ({e}); "
                                  "check the address (tcp://HOST:PORT)") from None
         try:

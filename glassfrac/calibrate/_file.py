@@ -24,6 +24,7 @@ import dataclasses
 import datetime as _dt
 import json
 import math
+import os
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -92,6 +93,15 @@ def _json_safe(obj: Any) -> Any:
     return obj
 
 
+def _file_in_the_way(path: Path) -> Path | None:
+    """The existing file (not folder) among the parents of ``path``, where a folder would have
+    to be made; None when there is none."""
+    for parent in reversed(path.parents):
+        if parent.exists() and not parent.is_dir():
+            return parent
+    return None
+
+
 class Calibration:
     """A loaded calibration: parameter summaries, posterior samples, and the ways to use them.
 
@@ -134,8 +144,33 @@ class Calibration:
         path = Path(path)
         if path.exists() and not overwrite:
             raise GlassfracError(f"{path} exists; choose another -o path or remove it first")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(_json_safe(self.record), indent=1) + "\n")
+        text = json.dumps(_json_safe(self.record), indent=1) + "\n"
+        blocker = _file_in_the_way(path)
+        if blocker is not None:
+            raise GlassfracError(f"cannot write {path}: {blocker} is a file, not a folder; "
+                                 "choose another -o path")
+        # Written whole or not at all: a full disk leaves no torn calibration behind, and
+        # without ``overwrite`` a file made since the check above is not replaced either.
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        made = None
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            made = tmp if overwrite else path
+            with made.open("w" if overwrite else "x") as f:
+                f.write(text)
+            if overwrite:
+                tmp.replace(path)
+            made = None
+        except FileExistsError:
+            made = None  # someone else's file
+            raise GlassfracError(f"{path} exists; choose another -o path or remove it "
+                                 "first") from None
+        except OSError as e:
+            raise GlassfracError(f"cannot write the calibration file {str(path)!r} "
+                                 f"({e.strerror or e}); choose another -o path") from None
+        finally:
+            if made is not None:
+                made.unlink(missing_ok=True)
         self.path = path
         return path
 
@@ -330,7 +365,7 @@ def load_calibration(path: str | Path) -> Calibration:
                              "`glassfrac calibrate MANIFEST -o calibration.json`")
     try:
         record = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+    except ValueError as e:  # JSON or UTF-8 errors, or an integer of over 4300 digits
         raise GlassfracError(f"{path}: not a JSON calibration file ({e})") from None
     if not isinstance(record, dict) or record.get("schema") != SCHEMA:
         raise GlassfracError(f"{path}: not a glassfrac calibration file (expected \"schema\": "
@@ -343,8 +378,89 @@ def load_calibration(path: str | Path) -> Calibration:
     missing = [k for k in ("parameters", "samples", "diagnostics", "provenance") if k not in record]
     if missing:
         raise GlassfracError(f"{path}: calibration file lacks {', '.join(missing)}")
-    for name in ("k", "beta", "dispersion"):
-        p = record["parameters"].get(name)
-        if not isinstance(p, dict) or not all(key in p for key in ("map", "median", "ci68", "ci95")):
-            raise GlassfracError(f"{path}: parameter {name!r} needs map, median, ci68 and ci95")
+    _check_record(record, path)
     return Calibration(record, path)
+
+
+def _number(x: Any) -> bool:
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return False
+    try:
+        return math.isfinite(x)
+    except OverflowError:  # an integer of hundreds of digits
+        return False
+
+
+def _show(x: Any) -> str:
+    """``x`` as the file spells it, cut short."""
+    text = json.dumps(x)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _support(prior) -> tuple[float, float]:
+    """The open interval a parameter lives in on the natural scale."""
+    return (prior.offset, math.inf) if prior.transform == "log" else (0.0, 1.0)
+
+
+def _check_record(record: dict[str, Any], path: Path) -> None:
+    """Refuse a record that :class:`Calibration` could not use, naming the key at fault: an
+    edited or damaged file would otherwise fail deep inside predict or generate. A null is
+    how ``save`` writes a NaN (JSON has none), so a null estimate or draw is refused too."""
+    fix = "re-run `glassfrac calibrate` to make a new file"
+    for key in ("parameters", "samples", "diagnostics", "provenance"):
+        if not isinstance(record[key], dict):
+            raise GlassfracError(f"{path}: '{key}' must be a mapping, got "
+                                 f"{type(record[key]).__name__}; {fix}")
+    params = record["parameters"]
+    for prior in PARAMETERS:
+        name, (lo, hi) = prior.name, _support(prior)
+        p = params.get(name)
+        if not isinstance(p, dict):
+            raise GlassfracError(f"{path}: parameters.{name} is missing or not a mapping (expected "
+                                 f"map, median, ci68 and ci95); {fix}")
+        for key in ("map", "median"):
+            v = p.get(key)
+            if not (_number(v) and lo < v < hi):
+                within = f"> {lo:g}" if hi == math.inf else f"in ({lo:g}, {hi:g})"
+                nan = " (a NaN: the fit that wrote it failed)" if v is None else ""
+                raise GlassfracError(f"{path}: parameters.{name}.{key} must be a number {within}, "
+                                     f"got {_show(v)}{nan}; {fix}")
+        for key in ("ci68", "ci95"):
+            v = p.get(key)
+            if not (isinstance(v, list) and len(v) == 2 and all(_number(x) for x in v)):
+                raise GlassfracError(f"{path}: parameters.{name}.{key} must be a list [low, high] "
+                                     f"of two numbers, got {_show(v)}; {fix}")
+        if not isinstance(p.get("informed", True), bool):
+            raise GlassfracError(f"{path}: parameters.{name}.informed must be true or false, got "
+                                 f"{_show(p['informed'])}; {fix}")
+    samples = record["samples"]
+    names, values = samples.get("names"), samples.get("values")
+    if not (isinstance(names, list) and all(isinstance(n, str) for n in names)
+            and len(set(names)) == len(names)):
+        raise GlassfracError(f"{path}: samples.names must be a list of distinct parameter names, "
+                             f"got {_show(names)}; {fix}")
+    lacking = [n for n in PARAMETER_NAMES if n not in names]
+    if lacking:
+        raise GlassfracError(f"{path}: samples.names lacks {', '.join(lacking)}; {fix}")
+    if not (isinstance(values, list) and values):
+        raise GlassfracError(f"{path}: samples.values must be a non-empty list of draws, got "
+                             f"{_show(values)}; {fix}")
+    for i, row in enumerate(values):
+        if not (isinstance(row, list) and len(row) == len(names)):
+            got = f"{len(row)} values" if isinstance(row, list) else _show(row)
+            raise GlassfracError(f"{path}: samples.values[{i}] must be a list of {len(names)} "
+                                 f"numbers (one per name in samples.names), got {got}; {fix}")
+        for name, x in zip(names, row):
+            if not _number(x):
+                nan = " (a NaN: the fit that wrote it failed)" if x is None else ""
+                raise GlassfracError(f"{path}: samples.values[{i}] has {name} {_show(x)}{nan}; "
+                                     f"expected a finite number; {fix}")
+    table = np.asarray(values, dtype=float)
+    for prior in PARAMETERS:
+        lo, hi = _support(prior)
+        column = table[:, names.index(prior.name)]
+        bad = ~((column > lo) & (column < hi))
+        if bad.any():
+            within = f"> {lo:g}" if hi == math.inf else f"in ({lo:g}, {hi:g})"
+            raise GlassfracError(f"{path}: samples.values[{int(np.argmax(bad))}] has {prior.name} "
+                                 f"{float(column[bad][0])!r}, which must be {within}; {fix}")

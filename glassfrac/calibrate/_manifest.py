@@ -1,6 +1,6 @@
 """The manifest of a photo set: what is known about each photo (or each hand-counted break).
 
-A manifest is a CSV or YAML file with one row per photo or per observation. Quantities carry
+A manifest is a UTF-8 CSV or YAML file with one row per photo or per observation. Quantities carry
 their units in the cell ("4 mm", "22 m/s") and are parsed by :func:`glassfrac.units.parse_quantity`;
 photo paths are relative to the manifest. Rows that cannot be used (missing file, unknown
 material, no speed, a quantity of the wrong kind, neither a photo nor a count) are never dropped
@@ -16,16 +16,17 @@ material               a preset name (``glassfrac materials``); property columns
                        ``youngs_modulus``, ``poisson_ratio``, ``density``, ``fracture_energy``
                        or ``toughness``, ``tensile_strength``, ``surface_stress`` override it
                        or, without a name, describe a custom material
-thickness              plate thickness ("4 mm")
-speed                  normal impact speed ("22 m/s")
+thickness              plate thickness ("4 mm"), at most 1 m (``MAX_THICKNESS``)
+speed                  normal impact speed ("22 m/s"), at most 10 km/s (``MAX_SPEED``)
 speed_sigma            standard uncertainty of the speed ("1.5 m/s" or "10 %")
 impactor_mass          impactor mass ("145 g"); default a baseball (drives ring radii)
 impactor_diameter      impactor diameter ("74 mm")
 pane_width/height      pane size ("1 m"); default 1 m (sets the generator's step and reach)
 px_per_mm              pixel scale of the photo (a number of pixels per millimetre, or "12 px/mm")
 center_x, center_y     impact centre in pixels (column, row), when known
-radial_count           hand count of radial cracks (takes the place of extraction)
-ring_count             hand count of concentric rings
+radial_count           hand count of radial cracks (takes the place of extraction), at most
+                       10000 (``MAX_COUNT``)
+ring_count             hand count of concentric rings (at most 10000)
 =====================  ========================================================================
 
 In YAML the file is either a list of rows or a mapping with ``rows`` (a list) and ``defaults``
@@ -37,6 +38,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import hashlib
+import io
 import math
 import warnings
 from pathlib import Path
@@ -46,7 +48,42 @@ from .._errors import GlassfracError
 from ..materials import GlassfracWarning, Material, get_material, material_from_mapping
 from ..units import parse_quantity
 
-__all__ = ["ManifestRow", "Manifest", "SkippedRow", "read_manifest", "COLUMNS"]
+__all__ = ["ManifestRow", "Manifest", "SkippedRow", "read_manifest", "COLUMNS", "MAX_THICKNESS",
+           "MAX_SPEED", "MAX_COUNT", "check_impact"]
+
+# Plausibility bounds of an impact on a plate, shared by manifests and `glassfrac predict` /
+# `infer-speed`: a value beyond them is a unit slip ("4 m" for "4 mm", "22 km/s" for "22 m/s"),
+# not a measurement, and the law's answer there is meaningless or numerically broken.
+# Thickness: the thickest transparent panels built (aquarium acrylic) are under 1 m, and the
+# star-crack law is a law of plates, thin beside the pane.
+MAX_THICKNESS = 1.0  # m
+# Speed: the law is fitted to impacts of metres to tens of m/s (Vandenberghe et al. 2013), and
+# what it is meant for (hail, stones, balls, bullets) stays under about 1.5 km/s; above about
+# 10 km/s an impact is hypervelocity (orbital debris), far faster than any plate wave (c is
+# 1.5 to 6 km/s for the presets): it craters and vaporises the plate instead of bending it.
+# At 1e12 m/s the count interval no longer even holds the mean.
+MAX_SPEED = 1e4  # m/s
+# Counts: within the bounds above the published law's mean is at most about 5000 radials (1 m
+# of fused silica at 10 km/s); real stars have tens to hundreds. A count above this is a typo.
+MAX_COUNT = 10_000
+
+
+def check_impact(thickness: float | None, speed: float | None, *, thickness_name: str = "thickness",
+                 speed_name: str = "speed") -> None:
+    """Refuse a thickness above MAX_THICKNESS or a speed above MAX_SPEED (both SI, None: not
+    checked), naming the input as the caller calls it."""
+    if thickness is not None and thickness > MAX_THICKNESS:
+        raise GlassfracError(
+            f"{thickness_name}: {thickness:.4g} m is thicker than any glass plate (glassfrac "
+            f"takes up to {MAX_THICKNESS:g} m); check the unit, e.g. '4 mm'"
+        )
+    if speed is not None and speed > MAX_SPEED:
+        raise GlassfracError(
+            f"{speed_name}: {speed:.4g} m/s is faster than the impacts the star-crack law "
+            f"describes (glassfrac takes up to {MAX_SPEED:g} m/s; faster, an impact craters the "
+            "plate instead of bending it); check the unit, e.g. '10 m/s'"
+        )
+
 
 _PROPERTY_COLUMNS = (
     "youngs_modulus",
@@ -183,12 +220,16 @@ def _count(raw: dict, column: str) -> int | None:
     value = raw.get(column)
     if _blank(value):
         return None
+    expected = f"{column} must be a whole number >= 0 (at most {MAX_COUNT})"
+    if isinstance(value, bool):  # YAML's true would count as 1
+        raise GlassfracError(f"{expected}, got {value!r}")
     try:
         f = float(value)
-    except (TypeError, ValueError):
-        raise GlassfracError(f"{column} must be a whole number >= 0, got {value!r}") from None
-    if not (f >= 0 and f == int(f)):
-        raise GlassfracError(f"{column} must be a whole number >= 0, got {value!r}")
+    except (TypeError, ValueError, OverflowError):
+        raise GlassfracError(f"{expected}, got {value!r}") from None
+    # The bound comes first: int() of inf ('inf', '1e400') raises OverflowError.
+    if not (0 <= f <= MAX_COUNT and f == int(f)):
+        raise GlassfracError(f"{expected}, got {value!r}")
     return int(f)
 
 
@@ -223,9 +264,12 @@ def _pixel(raw: dict, column: str) -> float | None:
     if _blank(value):
         return None
     try:
-        return float(str(value).replace("px", ""))
+        px = float(str(value).replace("px", ""))
     except ValueError:
         raise GlassfracError(f"{column} must be a pixel coordinate such as '512', got {value!r}") from None
+    if not math.isfinite(px):
+        raise GlassfracError(f"{column} must be a pixel coordinate such as '512', got {value!r}")
+    return px
 
 
 def _material(raw: dict) -> tuple[Material, str]:
@@ -266,6 +310,7 @@ def _parse_row(raw: dict, number: int, base: Path) -> ManifestRow:
         raise GlassfracError(f"thickness must be > 0, got {raw['thickness']!r}")
     if not speed > 0:
         raise GlassfracError(f"speed must be > 0, got {raw['speed']!r}")
+    check_impact(thickness, speed)
     sigma_cell = raw.get("speed_sigma")
     sigma = 0.0
     if not _blank(sigma_cell):
@@ -320,25 +365,29 @@ def _parse_row(raw: dict, number: int, base: Path) -> ManifestRow:
 def _raw_rows(path: Path) -> list[tuple[int, dict]]:
     suffix = path.suffix.lower()
     if suffix == ".csv":
-        with path.open(newline="", encoding="utf-8") as f:
-            lines = [line for line in f]
+        # newline="": the lines as csv wants them (a quoted cell may hold a line break).
+        lines = list(io.StringIO(_read_text(path), newline=""))
         # Row numbers are file line numbers, so they match what an editor shows.
         reader = csv.DictReader(lines)
-        if reader.fieldnames is None:
-            raise GlassfracError(f"{path}: the CSV manifest is empty; expected a header row "
-                                 f"with columns such as {', '.join(COLUMNS[:4])}")
-        out = []
-        for raw in reader:
-            clean = {(k.strip() if isinstance(k, str) else k): v for k, v in raw.items()}
-            if all(_blank(v) for k, v in clean.items() if k is not None):
-                continue
-            out.append((reader.line_num, clean))
+        try:
+            if reader.fieldnames is None:
+                raise GlassfracError(f"{path}: the CSV manifest is empty; expected a header row "
+                                     f"with columns such as {', '.join(COLUMNS[:4])}")
+            out = []
+            for raw in reader:
+                clean = {(k.strip() if isinstance(k, str) else k): v for k, v in raw.items()}
+                if all(_blank(v) for k, v in clean.items() if k is not None):
+                    continue
+                out.append((reader.line_num, clean))
+        except csv.Error as e:  # a cell over csv's size limit, say: a binary file, not a table
+            raise GlassfracError(f"{path}: line {reader.line_num}: not a readable CSV row ({e}); "
+                                 "expected a CSV manifest") from None
         return out
     if suffix in (".yaml", ".yml"):
         import yaml
 
         try:
-            doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+            doc = yaml.safe_load(_read_text(path))
         except yaml.YAMLError as e:
             raise GlassfracError(f"{path}: not valid YAML ({_first_line(e)})") from None
         defaults: dict = {}
@@ -364,6 +413,17 @@ def _raw_rows(path: Path) -> list[tuple[int, dict]]:
     raise GlassfracError(
         f"{path}: expected a .csv, .yaml or .yml manifest, got a '{path.suffix or 'no'}' extension"
     )
+
+
+def _read_text(path: Path) -> str:
+    """The manifest's text: UTF-8, with or without the byte-order mark spreadsheets write."""
+    try:
+        return path.read_bytes().decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise GlassfracError(
+            f"{path}: not a UTF-8 text file (byte {e.start} is {e.object[e.start:e.start + 1]!r}); "
+            "save the manifest as UTF-8 CSV or YAML"
+        ) from None
 
 
 def _first_line(e: Exception) -> str:

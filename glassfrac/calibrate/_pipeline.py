@@ -19,7 +19,7 @@ import numpy as np
 
 from .._errors import GlassfracError
 from ..params import DEFAULT_IMPACTOR, Impactor, pattern_params
-from ._extract import ExtractionResult, extract
+from ._extract import ExtractionResult, check_scheduler, extract
 from ._file import Calibration, make_record, summarise
 from ._fit import MapResult, Posterior, fit_map, sample_posterior
 from ._manifest import Manifest, ManifestRow, SkippedRow, read_manifest
@@ -187,6 +187,8 @@ def calibrate(manifest: str | Path | Manifest, *, seed: int = 0, walkers: int = 
         scheduler: Dask scheduler address for extraction on a cluster.
         progress: progress bars and messages on stderr.
     """
+    if scheduler is not None:  # a typo is refused before the manifest is read
+        scheduler = check_scheduler(scheduler)
     if not isinstance(manifest, Manifest):
         manifest = read_manifest(manifest, strict=strict)
     skipped = list(manifest.skipped)

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .._errors import GlassfracError
+from ._file import _file_in_the_way
 from ._model import PARAMETER_NAMES, expected_branch_growth
 
 __all__ = ["write_report"]
@@ -176,7 +178,15 @@ def write_report(cal, outdir: str | Path, *, truths: dict[str, float] | None = N
         measurements: photo measurements by manifest row, for the overlays.
     """
     out = Path(outdir)
-    out.mkdir(parents=True, exist_ok=True)
+    blocker = _file_in_the_way(out / "index.md")
+    if blocker is not None:
+        raise GlassfracError(f"cannot write the report in {str(out)!r}: {str(blocker)!r} is a "
+                             "file, not a folder; choose another --report folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise GlassfracError(f"cannot make the report folder {str(out)!r} ({e.strerror or e}); "
+                             "choose another --report folder") from None
     obs = cal.record["observations"]
     params = cal.parameters
     informed = [n for n in PARAMETER_NAMES if params[n].get("informed", True)]

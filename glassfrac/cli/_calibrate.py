@@ -2,25 +2,49 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import click
 
 from .._errors import GlassfracError
-from ._common import emit_json
+from ._common import SEED, emit_json
+
+
+def _same_path(a: Path, b: Path) -> bool:
+    """Whether ``a`` and ``b`` name one path (relative parts and links resolved)."""
+    return a.resolve() == b.resolve()
+
+
+def _inside(a: Path, folder: Path) -> bool:
+    return folder.resolve() in a.resolve().parents
+
+
+def _check_writable(path: Path, hint: str) -> None:
+    """Refuse, before the fit (minutes), a path that could not be written after it: a file
+    where a folder must be made, or a folder this user cannot write in."""
+    for parent in reversed(path.parents):  # from the root down: the first existing file
+        if parent.exists() and not parent.is_dir():
+            raise click.BadParameter(f"cannot write {path}: {parent} is a file, not a folder",
+                                     param_hint=hint)
+    existing = next(p for p in path.parents if p.exists())
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise click.BadParameter(f"cannot write {path}: folder {existing} is not writable",
+                                 param_hint=hint)
 
 
 @click.command("calibrate")
 @click.argument("manifest", type=click.Path(dir_okay=False))
 @click.option("-o", "--output", type=click.Path(dir_okay=False), required=True,
-              help="Calibration file to write (JSON); an existing file is never overwritten.")
+              help="Calibration file to write (JSON); an existing file is never overwritten, and "
+                   "it may not be the manifest or lie in the --report folder.")
 @click.option("--report", "report_dir", type=click.Path(file_okay=False),
               help="Folder for the report (corner plot, counts vs V*, branching fit, overlays, "
                    "residuals, index.md).")
 @click.option("--walkers", type=int, default=32, show_default=True, help="emcee walkers (even, >= 16).")
 @click.option("--steps", type=int, default=2000, show_default=True, help="emcee steps per walker.")
 @click.option("--burn", type=int, default=None, help="Steps discarded as burn-in [default: steps/4].")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the sampler (the run is reproducible from it).")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of the sampler (the run is reproducible from it).")
 @click.option("--workers", type=int, default=1, show_default=True, help="Processes for photo extraction.")
 @click.option("--scheduler", help="Dask scheduler address (tcp://HOST:PORT) to extract photos on a cluster.")
 @click.option("--no-cache", is_flag=True, help="Do not read or write the extraction cache (.glassfrac-cache beside the manifest).")
@@ -33,13 +57,32 @@ def calibrate_cmd(manifest, output, report_dir, walkers, steps, burn, seed, work
     Prints a JSON summary (parameters with MAP, median, 68% and 95% intervals; diagnostics) on
     stdout; progress and left-out rows go to stderr.
     """
+    for hint, value in (("-o", output), ("--report", report_dir)):
+        if value is not None and not value.strip():  # Path("") is the current folder
+            raise click.BadParameter("expected a path, got an empty string", param_hint=hint)
     out = Path(output)
+    if _same_path(out, Path(manifest)):
+        raise click.BadParameter(f"{out} is the manifest; write the calibration elsewhere",
+                                 param_hint="-o")
     if out.exists():
         raise click.BadParameter(f"{out} exists; choose another path or remove it first",
                                  param_hint="-o")
+    _check_writable(out, "-o")
     if report_dir is not None and Path(report_dir).exists() and any(Path(report_dir).iterdir()):
         raise click.BadParameter(f"{report_dir} exists and is not empty; choose another folder",
                                  param_hint="--report")
+    if report_dir is not None:
+        report = Path(report_dir)
+        # The report fills its folder (index.md, corner.png, ...) after the calibration is
+        # written: the calibration there would be replaced, or block the folder.
+        if _same_path(out, report) or _inside(out, report):
+            where = "the report folder" if _same_path(out, report) else "inside the report folder"
+            raise click.BadParameter(f"{out} is {where} {report}; write the calibration elsewhere, "
+                                     "e.g. -o calibration.json", param_hint="-o")
+        if _inside(report, out):
+            raise click.BadParameter(f"{report} is inside the calibration file's path {out}; "
+                                     "choose another folder", param_hint="--report")
+        _check_writable(report / "index.md", "--report")
     if workers < 1:
         raise click.BadParameter(f"must be >= 1, got {workers}", param_hint="--workers")
     import warnings

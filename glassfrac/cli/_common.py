@@ -41,6 +41,11 @@ class GlassfracGroup(click.Group):
         return code
 
 
+# A seed of the CLI: JAX's PRNG keys and NumPy's generators take it as a 32-bit word, so 2**32
+# and -1 would silently repeat the patterns of 0 and 2**32 - 1; they are refused instead.
+SEED = click.IntRange(0, 2**32 - 1)
+
+
 def use_compilation_cache() -> None:
     """Keep JAX's compiled functions on disk between runs of the CLI.
 
@@ -185,7 +190,13 @@ def resolve_material(
         preset_warning,
     )
 
-    if material_file:
+    # (Gamma = K^2 / E would drop the sign of a negative --toughness, and an empty
+    # --material-file would quietly mean --material.)
+    positive("--toughness", toughness, "Pa*m^0.5")
+    if material_file is not None and not material_file.strip():
+        raise click.BadParameter("expected a TOML or JSON file, got an empty path; leave the "
+                                 "flag out to use --material", param_hint="--material-file")
+    if material_file is not None:
         material = load_material(material_file)
     else:
         warning = preset_warning(material_name)

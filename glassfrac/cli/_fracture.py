@@ -13,7 +13,7 @@ from pathlib import Path
 import click
 
 from .._errors import GlassfracError
-from ._common import Quantity, QuantityList, emit_json, material_options, positive, resolve_material, table
+from ._common import SEED, Quantity, QuantityList, emit_json, material_options, positive, resolve_material, table
 from ._generate import PATTERN_FLAGS, check_output, overrides_from_flags
 
 OUTPUTS = (".glb", ".obj", ".usd", ".usda", ".usdc")
@@ -59,7 +59,7 @@ def _pattern_flags(func):
 @click.option("--calibration", type=click.Path(dir_okay=False),
               help="Calibration file (from `glassfrac calibrate`) for the crack law.")
 @_pattern_flags
-@click.option("--seed", type=int, default=0, show_default=True,
+@click.option("--seed", type=SEED, default=0, show_default=True,
               help="Random seed: the same seed gives the same fragments.")
 @click.option("--min-fragment-volume", type=float, default=None,
               help="Pieces below this volume [m^3] are merged into a neighbour (default (h/4)^2 h).")
@@ -72,12 +72,12 @@ def fracture_cmd(mesh_path, pane, impact, velocity, impactor_mass, impactor_diam
                  toughness, calibration, seed, min_fragment_volume, output, preview, force,
                  as_json, **flags):
     """Break MESH (or --pane W,H,T) at --impact with --velocity into fragments."""
-    out = check_output(output, force, OUTPUTS)
-    if out.suffix.lower() == ".obj" and out.with_suffix(".mtl").exists() and not force:
-        raise click.BadParameter(f"{str(out.with_suffix('.mtl'))!r} exists; pass --force",
-                                 param_hint="-o")
+    inputs = (mesh_path, calibration, material_file)
+    out = check_output(output, force, OUTPUTS, inputs=inputs)
+    if out.suffix.lower() == ".obj":  # the OBJ's materials go beside it
+        check_output(str(out.with_suffix(".mtl")), force, (".mtl",), inputs=inputs)
     if preview is not None:
-        check_output(preview, force, (".png",))
+        check_output(preview, force, (".png",), inputs=inputs + (output,), hint="--preview")
     if (mesh_path is None) == (pane is None):
         raise click.UsageError("give either a MESH file or --pane W,H,T (not both)")
     if pane is not None:
@@ -94,6 +94,7 @@ def fracture_cmd(mesh_path, pane, impact, velocity, impactor_mass, impactor_diam
                                 fracture_energy, toughness)
 
     import jax.random as jr
+    import numpy as np
     import trimesh
 
     from ..mesh import Impact, fracture, pane_mesh
@@ -105,7 +106,26 @@ def fracture_cmd(mesh_path, pane, impact, velocity, impactor_mass, impactor_diam
         if not Path(mesh_path).is_file():
             raise click.BadParameter(f"file {mesh_path!r} does not exist", param_hint="MESH")
         try:
+            # Read raw first: trimesh's processing silently drops non-finite vertices with
+            # their faces (and "repairs" the hole), which would break a different mesh.
+            raw = trimesh.load(mesh_path, force="mesh", process=False)
+            if isinstance(raw, trimesh.Trimesh) and not np.isfinite(raw.vertices).all():
+                bad = int((~np.isfinite(raw.vertices).all(axis=1)).sum())
+                raise GlassfracError(
+                    f"mesh {mesh_path!r} has {bad} vertices with NaN or infinite coordinates; "
+                    "fix them in the modelling tool and export it again"
+                )
             mesh = trimesh.load(mesh_path, force="mesh")
+        except GlassfracError:
+            raise
+        except ImportError:
+            # trimesh reads a file it cannot parse as binary as text, guessing the encoding
+            # with an optional module: a damaged file, not a missing install.
+            raise GlassfracError(
+                f"cannot read mesh {mesh_path!r}: it is not a valid "
+                f"{Path(mesh_path).suffix.lstrip('.').upper() or 'mesh'} file (truncated or "
+                "damaged?); export it again"
+            ) from None
         except Exception as e:  # trimesh raises many types for unreadable files
             raise GlassfracError(f"cannot read mesh {mesh_path!r}: {e}") from None
         if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:

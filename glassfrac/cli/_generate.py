@@ -14,7 +14,7 @@ from typing import Any
 import click
 
 from .._errors import GlassfracError
-from ._common import Quantity, QuantityList, material_options, positive, resolve_material
+from ._common import SEED, Quantity, QuantityList, material_options, positive, resolve_material
 
 # flag name -> (PatternParams field, click type, help)
 PATTERN_FLAGS: list[tuple[str, str, Any, str]] = [
@@ -48,7 +48,7 @@ def pattern_options(func):
                      show_default=True, help="Pane width,height."),
         click.option("--impact", type=QuantityList("length", 2, "0.1m,0.2m"), default="0m,0m",
                      show_default=True, help="Impact x,y from the pane centre."),
-        click.option("--seed", type=int, default=0, show_default=True,
+        click.option("--seed", type=SEED, default=0, show_default=True,
                      help="Random seed: the same seed gives the same pattern."),
         click.option("--impactor-mass", type=Quantity("mass"), default="145 g", show_default=True,
                      help="Impactor mass (kinetic energy, crack extent)."),
@@ -98,6 +98,29 @@ def params_from_flags(material, thickness: float, speed: float, *, pane, impact,
     )
 
 
+# The PatternParams fields of --impacts files that are plain numbers (no unit), by their type.
+_PLAIN_TYPES = {field: kind for _, field, kind, _ in PATTERN_FLAGS if kind in (int, float)}
+
+
+def _plain_value(where: str, field: str, value):
+    """A unitless value of an --impacts file: ``terminate`` a boolean, a count a whole number,
+    the others a finite number (YAML's booleans are not numbers here)."""
+    import math
+
+    if field == "terminate":
+        if not isinstance(value, bool):
+            raise GlassfracError(f"{where}: terminate must be true or false, got {value!r}")
+        return value
+    want = _PLAIN_TYPES.get(field, float)
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if want is int:
+        ok = ok and float(value) == int(value)
+    if not ok:
+        what = "a whole number" if want is int else "a finite number"
+        raise GlassfracError(f"{where}: {field} must be {what}, got {value!r}")
+    return int(value) if want is int else float(value)
+
+
 def _read_impacts(path: str, defaults: dict[str, Any]) -> list[dict[str, Any]]:
     """Impacts from a YAML or JSON file: a list (or {"impacts": [...]}) of
     ``{position: "x,y" | [x, y], speed, time, <PatternParams overrides>}``, sorted by time."""
@@ -126,7 +149,7 @@ def _read_impacts(path: str, defaults: dict[str, Any]) -> list[dict[str, Any]]:
             raise GlassfracError(f"{where}: expected a mapping with at least 'position'")
         row = dict(row)
         pos = row.pop("position")
-        parts = pos.split(",") if isinstance(pos, str) else list(pos)
+        parts = pos.split(",") if isinstance(pos, str) else list(pos) if isinstance(pos, list) else []
         if len(parts) != 2:
             raise GlassfracError(f"{where}: position must be 'x,y', got {pos!r}")
         position = tuple(parse_quantity(str(v), "length", name=f"{where}: position") for v in parts)
@@ -142,25 +165,48 @@ def _read_impacts(path: str, defaults: dict[str, Any]) -> list[dict[str, Any]]:
                     f"pattern parameter ({', '.join(sorted(FIELD_KINDS))})"
                 )
             kind = FIELD_KINDS.get(field)
-            overrides[field] = parse_quantity(str(value), kind, name=f"{where}: {field}") if kind else value
+            if kind:
+                overrides[field] = parse_quantity(str(value), kind, name=f"{where}: {field}")
+            else:
+                overrides[field] = _plain_value(where, field, value)
             if field == "terminate_distance":
                 overrides["terminate"] = True
         out.append({"position": position, "speed": speed, "time": time, "overrides": overrides})
     return sorted(out, key=lambda r: r["time"])
 
 
-def check_output(path: str, force: bool, allowed: tuple[str, ...]) -> Path:
-    """The output path, refusing unknown extensions and, without --force, existing files."""
+def check_output(path: str, force: bool, allowed: tuple[str, ...], *, inputs=(),
+                 hint: str = "-o") -> Path:
+    """The output path, refusing unknown extensions, a folder, a missing folder and, even with
+    --force, any of ``inputs`` (the command's input files); without --force, existing files."""
     p = Path(path)
     if p.suffix.lower() not in allowed:
         raise click.BadParameter(
-            f"expected a file ending in {', '.join(allowed)}, got {path!r}", param_hint="-o"
+            f"expected a file ending in {', '.join(allowed)}, got {path!r}", param_hint=hint
         )
+    if p.is_dir():
+        raise click.BadParameter(f"{path!r} is a folder; give a file path", param_hint=hint)
+    for src in inputs:
+        if src is not None and _same_file(p, Path(src)):
+            raise click.BadParameter(
+                f"{path!r} is an input of this command ({str(src)!r}); write the output elsewhere",
+                param_hint=hint,
+            )
     if p.exists() and not force:
-        raise click.BadParameter(f"{path!r} exists; pass --force to overwrite it", param_hint="-o")
+        raise click.BadParameter(f"{path!r} exists; pass --force to overwrite it", param_hint=hint)
     if not p.parent.exists():
-        raise click.BadParameter(f"folder {str(p.parent)!r} does not exist", param_hint="-o")
+        raise click.BadParameter(f"folder {str(p.parent)!r} does not exist", param_hint=hint)
+    if not p.parent.is_dir():
+        raise click.BadParameter(f"{str(p.parent)!r} is a file, not a folder", param_hint=hint)
     return p
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    """Whether ``a`` and ``b`` name one file (links and relative paths resolved)."""
+    try:
+        return a.exists() and b.exists() and a.samefile(b)
+    except OSError:
+        return False
 
 
 @click.command("generate")
@@ -181,7 +227,8 @@ def generate_cmd(material_name, material_file, youngs, poisson, density, fractur
                  toughness, thickness, speed, pane, impact, seed, impactor_mass,
                  impactor_diameter, impacts_file, calibration_file, output, force, **flags):
     """Generate a crack pattern and write it as SVG, PNG or JSON."""
-    out = check_output(output, force, (".svg", ".png", ".json"))
+    out = check_output(output, force, (".svg", ".png", ".json"),
+                       inputs=(impacts_file, calibration_file, material_file))
     positive("--thickness", thickness, "m")
     positive("--speed", speed, "m/s")
     positive("--impactor-mass", impactor_mass, "kg")
@@ -203,6 +250,9 @@ def generate_cmd(material_name, material_file, youngs, poisson, density, fractur
 
         cal = load_calibration(calibration_file)
 
+    if impacts_file and click.get_current_context().get_parameter_source("impact") is not \
+            click.core.ParameterSource.DEFAULT:
+        raise click.UsageError("give either --impact or --impacts (the file's positions), not both")
     impacts = (
         _read_impacts(impacts_file, {"speed": speed})
         if impacts_file

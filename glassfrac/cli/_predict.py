@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import math
+
 import click
 
+from ..calibrate._manifest import MAX_COUNT, check_impact
 from ._common import (
     Quantity,
     emit_json,
@@ -12,6 +15,24 @@ from ._common import (
     resolve_material,
     table,
 )
+
+
+class _Level(click.FloatRange):
+    """A probability strictly between 0 and 1. FloatRange alone lets NaN through (every
+    comparison with NaN is false): predict then failed deep inside, infer-speed answered a
+    speed of 1e9 m/s with no interval."""
+
+    name = "probability"
+
+    def __init__(self):
+        super().__init__(0.0, 1.0, min_open=True, max_open=True)
+
+    def convert(self, value, param, ctx):
+        level = super().convert(value, param, ctx)
+        if math.isnan(level):
+            self.fail(f"expected a probability strictly between 0 and 1 such as 0.9, got {value!r}",
+                      param, ctx)
+        return level
 
 
 def _law_from(calibration):
@@ -38,11 +59,11 @@ _calibration_option = click.option(
 
 @click.command("predict")
 @material_options
-@click.option("--thickness", type=Quantity("length"), required=True, help="Plate thickness, e.g. '4 mm'.")
-@click.option("--speed", type=Quantity("speed"), required=True, help="Normal impact speed, e.g. '10 m/s' or '36 km/h'.")
+@click.option("--thickness", type=Quantity("length"), required=True, help="Plate thickness, e.g. '4 mm' (at most 1 m).")
+@click.option("--speed", type=Quantity("speed"), required=True, help="Normal impact speed, e.g. '10 m/s' or '36 km/h' (at most 10 km/s).")
 @click.option("--impactor-mass", type=Quantity("mass"), help="Impactor mass, e.g. '145 g' (gives the kinetic energy).")
 @click.option("--impactor-diameter", type=Quantity("length"), help="Impactor diameter, e.g. '74 mm' (with the mass, gives the contact time).")
-@click.option("--level", type=click.FloatRange(0.0, 1.0, min_open=True, max_open=True), default=0.9, show_default=True, help="Probability of the count interval.")
+@click.option("--level", type=_Level(), default=0.9, show_default=True, help="Probability of the count interval.")
 @_calibration_option
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of a table.")
 def predict_cmd(material_name, material_file, youngs, poisson, density, fracture_energy, toughness,
@@ -53,10 +74,11 @@ def predict_cmd(material_name, material_file, youngs, poisson, density, fracture
                               ("--impactor-diameter", impactor_diameter, "m")]:
         positive(name, value, unit)
     positive("--speed", speed, "m/s", allow_zero=True)
+    check_impact(thickness, speed, thickness_name="--thickness", speed_name="--speed")
     if impactor_diameter is not None and impactor_mass is None:
         raise click.BadParameter("needs --impactor-mass too", param_hint="--impactor-diameter")
     material = resolve_material(material_name, material_file, youngs, poisson, density,
-                                fracture_energy, toughness)
+                         fracture_energy, toughness)
     from ..physics import predict
 
     calibration = _load(calibration_file)
@@ -120,10 +142,10 @@ def predict_cmd(material_name, material_file, youngs, poisson, density, fracture
 
 
 @click.command("infer-speed")
-@click.option("--radials", type=int, required=True, help="Observed number of radial cracks.")
+@click.option("--radials", type=int, required=True, help="Observed number of radial cracks (0 to 10000).")
 @material_options
-@click.option("--thickness", type=Quantity("length"), required=True, help="Plate thickness, e.g. '4 mm'.")
-@click.option("--level", type=click.FloatRange(0.0, 1.0, min_open=True, max_open=True), default=0.9, show_default=True, help="Probability of the speed interval.")
+@click.option("--thickness", type=Quantity("length"), required=True, help="Plate thickness, e.g. '4 mm' (at most 1 m).")
+@click.option("--level", type=_Level(), default=0.9, show_default=True, help="Probability of the speed interval.")
 @_calibration_option
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of a table.")
 def infer_speed_cmd(radials, material_name, material_file, youngs, poisson, density,
@@ -131,9 +153,13 @@ def infer_speed_cmd(radials, material_name, material_file, youngs, poisson, dens
     """Infer the impact speed that explains an observed count of radial cracks."""
     if radials < 0:
         raise click.BadParameter(f"a count must be >= 0, got {radials}", param_hint="--radials")
+    if radials > MAX_COUNT:  # and beyond an int64, a traceback from JAX
+        raise click.BadParameter(f"a count must be at most {MAX_COUNT} (no star crack has more "
+                                 f"radials), got {radials}", param_hint="--radials")
     positive("--thickness", thickness, "m")
+    check_impact(thickness, None, thickness_name="--thickness")
     material = resolve_material(material_name, material_file, youngs, poisson, density,
-                                fracture_energy, toughness)
+                         fracture_energy, toughness)
     from ..physics import infer_speed
 
     calibration = _load(calibration_file)

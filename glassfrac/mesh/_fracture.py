@@ -213,6 +213,7 @@ def fracture(
             params_list = [
                 p.replace(impact=(float(p2[0]), float(p2[1]))) for p, p2 in zip(params_list, points2d)
             ]
+    generated = pattern is None
     if pattern is None:
         try:
             from ..pattern import generate
@@ -281,6 +282,19 @@ def fracture(
     for k, frag in enumerate(fragments):
         frag.velocity = velocities[k]
         frag.impact_distance = float(dist[0, k])
+    if len(fragments) == 1 and generated:  # (a pattern given without cracks means it)
+        import warnings
+
+        from ..materials import GlassfracWarning
+
+        warnings.warn(
+            "the cracks cut the mesh into one piece only, which moves whole: the impact may be "
+            "on a narrow face (a pane's edge: the pattern is laid in the plane of the face hit, "
+            "so hit a broad face), or the cracks stop before they reach across (a short "
+            "--terminate, or --radials 0)",
+            GlassfracWarning,
+            stacklevel=2,
+        )
     original = float(mesh.volume)
     total = sum(f.volume for f in fragments)
     timings["fragments"] = time.perf_counter() - t0

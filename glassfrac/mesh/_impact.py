@@ -113,4 +113,12 @@ def locate(mesh: trimesh.Trimesh, impact: Impact, *, tolerance: float | None = N
             f"from it, normal {np.round(normal, 4).tolist()}); glass breaks from the normal "
             f"component, so give a velocity pointing into the glass"
         )
+    if vn > 0:
+        # Along the outward normal: the impactor leaves the glass (a mirrored velocity would
+        # break it the same way, which hides the sign error).
+        raise GlassfracError(
+            f"impact velocity {v.tolist()} m/s points out of the glass (the face hit faces "
+            f"{(np.round(normal, 4) + 0.0).tolist()}); give a velocity pointing into it, e.g. "
+            f"{(np.round(-v, 6) + 0.0).tolist()}"
+        )
     return Contact(impact, point, normal, face, abs(vn), distance)

@@ -53,6 +53,14 @@ _OVERSHOOT = 1e-5
 _BRIDGE_MODES = 6
 
 
+# The most crack points a pattern may need (radials, branches and ring arcs, padded as the
+# arrays are): each takes about 130-300 bytes of working memory while it is generated (a
+# pattern of 2000 radials needed 0.6 million points and 75 MB above the 575 MB of a run of 100;
+# one of 100 000 radials, 26 million points, asked for 4-7.6 GB), so this bounds a pattern at
+# a few GB and refuses input that would take the machine down.
+MAX_POINTS = 16_000_000
+
+
 class Capacity(eqx.Module):
     """Fixed sizes of the generator's arrays (all static: a new size compiles anew).
 
@@ -115,6 +123,7 @@ class Capacity(eqx.Module):
         step = float(p.step)
         steps = _round_up(int(math.ceil(reach / step * 1.2)) + 4, 16)
         n = max(int(p.n_radial), 1)
+        _check_points(n * (steps + 1), n, steps, int(p.n_rings))
         q = float(p.branch_prob)
         decay = float(p.branch_decay)
         slots = []
@@ -126,7 +135,10 @@ class Capacity(eqx.Module):
                 break
             slots.append(min(_round_up(int(entering + 3.0 * math.sqrt(entering + 1.0) + 2), 16), 8192))
             alive = entering
-        r_max = min(reach, float(p.ring_radius) * float(p.ring_growth) ** max(int(p.n_rings) - 1, 0))
+        # (compared in logs first: the power overflows for a huge ring count)
+        r0, g, k = float(p.ring_radius), float(p.ring_growth), max(int(p.n_rings) - 1, 0)
+        far = reach <= 0 or math.log(r0) + k * math.log(g) >= math.log(reach)
+        r_max = reach if far else min(reach, r0 * g ** k)
         crossings = float(expected_crossings(r_max, n_radial=n, step=step, branch_prob=q,
                                              max_depth=len(slots), branch_decay=decay))
         max_arcs = _round_up(int(crossings + 3 * math.sqrt(crossings + 1) + 4), 16)
@@ -134,7 +146,7 @@ class Capacity(eqx.Module):
         arc_len = 2 * math.pi * r_max / n
         arc_points = min(_round_up(int(math.ceil(arc_len / float(p.ring_step))) + 3, 8), 64)
         radials = _round_up(n, 8)
-        return cls(
+        cap = cls(
             max_radials=radials,
             max_steps=steps,
             branch_slots=tuple(slots),
@@ -142,6 +154,13 @@ class Capacity(eqx.Module):
             max_arcs=min(max_arcs, radials + sum(slots)),
             arc_points=max(arc_points, 8),
         )
+        _check_points(cap.points, n, steps, int(p.n_rings))
+        return cap
+
+    @property
+    def points(self) -> int:
+        """The crack points the arrays hold: every crack slot's steps and every ring's arcs."""
+        return self.total_cracks * (self.max_steps + 1) + self.max_rings * self.max_arcs * self.arc_points
 
     def union(self, other: "Capacity") -> "Capacity":
         """Room for both (for batches of differing parameters)."""
@@ -155,6 +174,17 @@ class Capacity(eqx.Module):
             max_rings=max(self.max_rings, other.max_rings),
             max_arcs=max(self.max_arcs, other.max_arcs),
             arc_points=max(self.arc_points, other.arc_points),
+        )
+
+
+def _check_points(points: int, n_radial: int, steps: int, n_rings: int) -> None:
+    """Refuse a pattern whose arrays would hold more than MAX_POINTS crack points."""
+    if points > MAX_POINTS:
+        raise GlassfracError(
+            f"the pattern would need {points / 1e6:.0f} million crack points ({n_radial} radials "
+            f"of {steps} steps, {n_rings} rings, with their branches), more than the "
+            f"{MAX_POINTS / 1e6:.0f} million (a few GB of memory) a pattern may take: give fewer "
+            f"radials or rings, or a longer step"
         )
 
 

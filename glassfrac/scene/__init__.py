@@ -5,8 +5,10 @@ a preview picture. Inputs are only read; re-running replaces only the output fol
 
 from ._bake import OUTPUTS as OUTPUTS
 from ._bake import bake as bake
+from ._bake import check_outdir as check_outdir
 from ._bake import read_glb_json as read_glb_json
 from ._bake import report as report
+from ._bake import scene_inputs as scene_inputs
 from ._contacts import Contact as Contact
 from ._contacts import find_contacts as find_contacts
 from ._file import Keyframe as Keyframe

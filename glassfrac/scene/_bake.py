@@ -18,16 +18,21 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import shutil
 import struct
+import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .._errors import GlassfracError
+from .._paths import check_output_folder
 from ._shatter import Shattered
 
-__all__ = ["bake", "write_usd", "write_glb", "write_report", "write_preview", "OUTPUTS"]
+__all__ = ["bake", "check_outdir", "scene_inputs", "write_usd", "write_glb", "write_report",
+           "write_preview", "OUTPUTS"]
 
 OUTPUTS = ("scene.usda", "scene.glb", "shatter.json", "preview.png")
 
@@ -349,31 +354,78 @@ def write_preview(result: Shattered, path: Path, *, n_panels: int = 8) -> Path:
     return Path(path)
 
 
-def bake(result: Shattered, outdir: str | Path, *, progress=None) -> dict[str, Path]:
-    """Write every output of a shattered scene into ``outdir`` (created; only the files named
-    in :data:`OUTPUTS` are replaced) and return their paths."""
-    say = progress or (lambda msg: None)
-    outdir = Path(outdir)
-    scene = result.scene
+def scene_inputs(scene, calibration: Any = None) -> set[Path]:
+    """The files a run reads, resolved: the scene file, its mesh files and the calibration
+    file (a path, or a loaded calibration's ``path``)."""
     inputs = set()
     if scene.path is not None:
         inputs.add(Path(scene.path).resolve())
         for o in scene.objects:
             if o.primitive is None:
                 inputs.add((Path(scene.path).parent / o.source).resolve())
-    if outdir.exists() and not outdir.is_dir():
-        raise GlassfracError(f"output folder {str(outdir)!r} is a file; give a folder")
-    outdir.mkdir(parents=True, exist_ok=True)
+    cal = getattr(calibration, "path", calibration)
+    if isinstance(cal, (str, Path)) and str(cal):
+        inputs.add(Path(cal).resolve())
+    return inputs
+
+
+def check_outdir(outdir: str | Path, inputs: set[Path] = frozenset()) -> Path:
+    """Refuse an output folder :func:`bake` could not fill completely, before any work.
+
+    The folder must be given (not ``""``, which would be the current folder), be a folder or
+    creatable as one, and be writable; each of :data:`OUTPUTS` in it must be a file or absent
+    (a folder of that name cannot be replaced) and none may be one of ``inputs`` (resolved
+    paths, see :func:`scene_inputs`): inputs are never overwritten.
+    """
+    outdir = check_output_folder(outdir, "output folder", "shatter-out")
     for name in OUTPUTS:
-        if (outdir / name).resolve() in inputs:
-            raise GlassfracError(f"{outdir / name} is one of the scene's inputs; choose another "
-                                 "output folder (inputs are never overwritten)")
-    out = {}
-    say("writing scene.usda")
-    out["usd"] = write_usd(result, outdir / "scene.usda")
-    say("writing scene.glb")
-    out["glb"] = write_glb(result, outdir / "scene.glb")
-    out["json"] = write_report(result, outdir / "shatter.json")
-    say("rendering preview.png")
-    out["preview"] = write_preview(result, outdir / "preview.png")
-    return out
+        path = outdir / name
+        if path.resolve() in inputs:
+            raise GlassfracError(f"{path} is one of the inputs (the scene file, its meshes or "
+                                 "the calibration file); choose another output folder (inputs "
+                                 "are never overwritten)")
+        if path.exists() and not path.is_file():
+            raise GlassfracError(f"{path} is a folder, not a file, so it cannot be replaced; "
+                                 "move it away or choose another output folder")
+    return outdir
+
+
+def bake(result: Shattered, outdir: str | Path, *, progress=None) -> dict[str, Path]:
+    """Write every output of a shattered scene into ``outdir`` (created; only the files named
+    in :data:`OUTPUTS` are replaced) and return their paths.
+
+    The files are written into a temporary folder inside ``outdir`` and moved into place only
+    when all are written, so a failure leaves an earlier run's set as it was.
+    """
+    say = progress or (lambda msg: None)
+    outdir = check_outdir(outdir, scene_inputs(result.scene, result.calibration))
+    try:
+        outdir.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=".bake-", dir=outdir))
+    except OSError as e:
+        raise GlassfracError(f"cannot create output folder {str(outdir)!r} ({e.strerror})") \
+            from None
+    try:
+        say("writing scene.usda")
+        write_usd(result, tmp / "scene.usda")
+        say("writing scene.glb")
+        write_glb(result, tmp / "scene.glb")
+        write_report(result, tmp / "shatter.json")
+        say("rendering preview.png")
+        write_preview(result, tmp / "preview.png")
+    except OSError as e:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise GlassfracError(f"cannot write the outputs into {str(outdir)!r} ({e}); nothing "
+                             "there was replaced") from None
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    try:
+        for name in OUTPUTS:
+            os.replace(tmp / name, outdir / name)
+    except OSError as e:
+        raise GlassfracError(f"cannot move the outputs into {str(outdir)!r} ({e})") from None
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return {"usd": outdir / "scene.usda", "glb": outdir / "scene.glb",
+            "json": outdir / "shatter.json", "preview": outdir / "preview.png"}

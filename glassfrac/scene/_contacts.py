@@ -100,6 +100,8 @@ def law_from_calibration(calibration: Any) -> StarCrackLaw:
     if isinstance(calibration, StarCrackLaw):
         return calibration
     law = getattr(calibration, "law", None)
+    if callable(law):  # a loaded calibration: its MAP, as read from the file below
+        law = law(which="map")
     if isinstance(law, StarCrackLaw):
         return law
     import json

@@ -162,6 +162,10 @@ class Scene:
 # the line it came from (and duplicate keys, which PyYAML silently merges, become errors).
 
 
+# Ends the path of a mapping key while it is read, so that an error about it has its line.
+_KEY = object()
+
+
 class _Doc:
     def __init__(self, origin: str):
         self.origin = origin
@@ -179,21 +183,45 @@ class _Doc:
             path = path[:-1]
         return self.lines.get((), 0)
 
-    def convert(self, node: yaml.Node, path: tuple = ()) -> Any:
+    def convert(self, node: yaml.Node, path: tuple = (), _open: frozenset = frozenset()) -> Any:
         self.lines[path] = node.start_mark.line + 1
+        # An alias of a node that contains it (`&a [*a]`) would recurse without end.
+        if id(node) in _open:
+            raise self.error(path, "an alias (*name) refers to a node that contains it; "
+                                   "write the value out instead")
+        inner = _open | {id(node)}
         if isinstance(node, yaml.MappingNode):
             out: dict = {}
             for knode, vnode in node.value:
-                key = yaml.safe_load(yaml.serialize(knode)) if knode.tag != "tag:yaml.org,2002:str" else knode.value
+                kpath = path + (_KEY,)  # the key itself, for an error about it
+                self.lines[kpath] = knode.start_mark.line + 1
+                key = (knode.value if knode.tag == "tag:yaml.org,2002:str"
+                       else self.scalar(knode, kpath))
+                try:
+                    hash(key)
+                except TypeError:
+                    raise self.error(kpath, f"a key must be a name or a number, got {key!r}") \
+                        from None
+                del self.lines[kpath]
                 if key in out:
                     self.lines[path + (key,)] = knode.start_mark.line + 1
                     raise self.error(path + (key,), f"key {key!r} is given twice")
-                out[key] = self.convert(vnode, path + (key,))
+                out[key] = self.convert(vnode, path + (key,), inner)
                 self.lines[path + (key,)] = knode.start_mark.line + 1
             return out
         if isinstance(node, yaml.SequenceNode):
-            return [self.convert(v, path + (i,)) for i, v in enumerate(node.value)]
-        return yaml.safe_load(yaml.serialize(node))
+            return [self.convert(v, path + (i,), inner) for i, v in enumerate(node.value)]
+        return self.scalar(node, path)
+
+    def scalar(self, node: yaml.Node, path: tuple) -> Any:
+        # Tags the safe loader has no constructor for (!!python/..., merge keys `<<`) fail only
+        # here, on the node alone: name the scene file's line, not the one-node document's.
+        try:
+            return yaml.safe_load(yaml.serialize(node))
+        except yaml.YAMLError as e:
+            problem = getattr(e, "problem", None) or str(e)
+            raise self.error(path, f"not valid scene YAML ({problem}); give plain numbers, "
+                                   "strings, lists and mappings") from None
 
 
 def _compose(text: str, origin: str) -> tuple[Any, _Doc]:
@@ -245,6 +273,10 @@ def _vector(doc: _Doc, path: tuple, value: Any, kind: str, what: str, n: int = 3
 def _number(doc, path, value, what, lo=None, hi=None, integer=False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise doc.error(path, f"{what}: expected a number, got {value!r}")
+    # Before the range test, which NaN passes (every comparison with it is false), and before
+    # int(), which raises OverflowError on infinity.
+    if not math.isfinite(value):
+        raise doc.error(path, f"{what}: expected a finite number, got {value!r}")
     if integer and int(value) != value:
         raise doc.error(path, f"{what}: expected a whole number, got {value!r}")
     if (lo is not None and value < lo) or (hi is not None and value > hi):
@@ -284,7 +316,14 @@ def load_scene(path: str | Path) -> Scene:
     path = Path(path)
     if not path.is_file():
         raise GlassfracError(f"scene file {str(path)!r} does not exist")
-    return parse_scene(path.read_text("utf-8"), origin=str(path), base=path.parent, path=path)
+    try:
+        text = path.read_text("utf-8")
+    except UnicodeDecodeError as e:
+        raise GlassfracError(f"{path}: not a text scene file (byte {e.start} is not UTF-8); "
+                             "give a YAML scene file saved as UTF-8") from None
+    except OSError as e:
+        raise GlassfracError(f"cannot read scene file {str(path)!r} ({e.strerror})") from None
+    return parse_scene(text, origin=str(path), base=path.parent, path=path)
 
 
 def parse_scene(text: str, *, origin: str = "scene", base: Path | None = None,
@@ -550,7 +589,11 @@ def _overrides(doc: _Doc, data: Any) -> tuple[dict[int, dict[str, Any]], dict[in
             elif k == "terminate":
                 values[k] = _bool(doc, kp, v, what)
             elif k == "impact":
-                values[k] = tuple(_vector(doc, kp, v, "length", what, n=2))
+                # The crack pattern is centred where the contact is (fracture() places every
+                # impact's pattern there), so there is nothing for an override to move.
+                raise doc.error(kp, f"{what}: the impact point is where the contact is (see "
+                                    "`glassfrac scene contacts`) and cannot be overridden; "
+                                    "move the objects or their keys to move it")
             elif k in ("n_radial", "n_rings"):
                 values[k] = _number(doc, kp, v, what, lo=0, integer=True)
             else:
