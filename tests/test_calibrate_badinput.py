@@ -223,3 +223,22 @@ def test_save_and_report_refuse_paths_they_cannot_write(tmp_path):
         cal.save(out)
     assert out.read_bytes() == before
     assert sorted(p.name for p in out.parent.iterdir()) == ["c.json"]  # no temporary left
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--walkers", "15"], "--walkers must be even and >= 2"),
+    (["--steps", "5"], "--steps must be at least 10"),
+    (["--steps", "100", "--burn", "200"], "burn-in must be in [0, steps)"),
+])
+def test_sampler_settings_are_checked_before_the_fit(tmp_path, monkeypatch, flags, message):
+    import glassfrac.calibrate._pipeline as pipeline
+
+    def no_fit(*a, **k):
+        raise AssertionError("the MAP fit ran before the sampler settings were checked")
+
+    monkeypatch.setattr(pipeline, "fit_map", no_fit)
+    m = tmp_path / "m.csv"
+    m.write_text("radial_count,material,thickness,speed\n10,soda-lime,4 mm,10 m/s\n")
+    res = CliRunner().invoke(cli, ["calibrate", str(m), "-o", str(tmp_path / "o.json"), *flags])
+    _one_line_error(res, message)
+    assert not (tmp_path / "o.json").exists()

@@ -189,6 +189,21 @@ def fit_map(data: ObservationData, *, rtol: float = 1e-8, atol: float = 1e-8,
                      converged=bool(ok))
 
 
+def check_sampler(walkers: int, steps: int, burn: int | None) -> int:
+    """Refuse sampler settings emcee cannot run (the CLI checks them before the MAP fit);
+    returns the burn-in [steps], a quarter of ``steps`` by default. (How many walkers the
+    data need, twice the informed parameters, is checked when they are known.)"""
+    if walkers < 2 or walkers % 2:
+        raise GlassfracError(f"--walkers must be even and >= 2 (emcee splits them in two "
+                             f"halves), got {walkers}")
+    if steps < 10:
+        raise GlassfracError(f"--steps must be at least 10, got {steps}")
+    burn = steps // 4 if burn is None else int(burn)
+    if not 0 <= burn < steps:
+        raise GlassfracError(f"burn-in must be in [0, steps), got {burn} for {steps} steps")
+    return burn
+
+
 def sample_posterior(data: ObservationData, start: MapResult, *, seed: int, walkers: int = 32,
                      steps: int = 2000, burn: int | None = None, thin: int | None = None,
                      progress: bool = False) -> Posterior:
@@ -207,13 +222,7 @@ def sample_posterior(data: ObservationData, start: MapResult, *, seed: int, walk
     import emcee
 
     ndim = len(PARAMETERS)
-    if walkers % 2:
-        raise GlassfracError(f"--walkers must be even (emcee splits them in two halves), got {walkers}")
-    if steps < 10:
-        raise GlassfracError(f"--steps must be at least 10, got {steps}")
-    burn = steps // 4 if burn is None else int(burn)
-    if not 0 <= burn < steps:
-        raise GlassfracError(f"burn-in must be in [0, steps), got {burn} for {steps} steps")
+    burn = check_sampler(walkers, steps, burn)
     rng = np.random.default_rng(seed)
     informed = data.informs()
     active = np.array([i for i, n in enumerate(PARAMETER_NAMES) if informed[n]], dtype=int)

@@ -85,6 +85,9 @@ def calibrate_cmd(manifest, output, report_dir, walkers, steps, burn, seed, work
         _check_writable(report / "index.md", "--report")
     if workers < 1:
         raise click.BadParameter(f"must be >= 1, got {workers}", param_hint="--workers")
+    from ..calibrate._fit import check_sampler
+
+    check_sampler(walkers, steps, burn)  # before the photos and the MAP fit, not after
     import warnings
 
     import jax
