@@ -207,6 +207,16 @@ def test_non_finite_numbers_refused_with_line(old, new, line):
     assert "finite" in msg and f"s.yaml:{line}:" in msg
 
 
+@pytest.mark.parametrize("old,new,line,message", [
+    ("fps: 24", "fps: 100000000", 1, "expected a value in [1e-09, 10000000.0]"),
+    ("world: {substeps: 2}", "world: {substeps: 10000000}", 3, "2e+07 physics steps"),
+    ("frames: [1, 3]", "frames: [1, 100000000]", 3, "2e+08 physics steps"),
+])
+def test_absurd_frame_rates_and_step_counts_refused_with_line(old, new, line, message):
+    msg = _error(TINY.replace(old, new))
+    assert message in msg and f"s.yaml:{line}:" in msg, msg
+
+
 def test_non_finite_override_refused_with_line():
     msg = _error(TINY + "overrides:\n  1: {n_radial: .inf}\n")
     assert "finite" in msg and "n_radial" in msg and "s.yaml:23:" in msg

@@ -35,6 +35,13 @@ ROLES = ("static", "kinematic", "dynamic")
 PRIMITIVES = ("box", "sphere", "pane")
 AXES = {"x": 0, "y": 1, "z": 2}
 
+# Bounds against typos, not physics: the fastest high-speed cameras film about a million
+# frames a second, and the physics steps of a shot (frames x substeps) are simulated one by one
+# (MuJoCo takes tens of microseconds to milliseconds a step with fragments), so 10 million
+# steps would already run for hours.
+MAX_FPS = 1e7
+MAX_PHYSICS_STEPS = 10_000_000
+
 _TOP_KEYS = {"name", "description", "fps", "frames", "world", "objects", "overrides"}
 _WORLD_KEYS = {"gravity", "up", "ground", "ground_height", "substeps", "iterations",
                "fragment_collisions"}
@@ -332,7 +339,7 @@ def parse_scene(text: str, *, origin: str = "scene", base: Path | None = None,
     data, doc = _compose(text, origin)
     base = Path(".") if base is None else base
     _check_keys(doc, (), data, _TOP_KEYS, "scene")
-    fps = _number(doc, ("fps",), data.get("fps", 24), "fps", lo=1e-9)
+    fps = _number(doc, ("fps",), data.get("fps", 24), "fps", lo=1e-9, hi=MAX_FPS)
     frames = data.get("frames", [1, 120])
     if (not isinstance(frames, list) or len(frames) != 2
             or not all(isinstance(f, int) and not isinstance(f, bool) for f in frames)
@@ -340,6 +347,12 @@ def parse_scene(text: str, *, origin: str = "scene", base: Path | None = None,
         raise doc.error(("frames",), f"frames: expected [first, last] whole frame numbers with "
                                      f"last > first, such as [1, 120], got {frames!r}")
     world = _world(doc, data.get("world", {}) or {})
+    steps = (frames[1] - frames[0]) * world.substeps
+    if steps > MAX_PHYSICS_STEPS:
+        at = ("world", "substeps") if "substeps" in (data.get("world") or {}) else ("frames",)
+        raise doc.error(at, f"frames {frames} x {world.substeps} substeps are {steps:.3g} physics "
+                            f"steps, more than the {MAX_PHYSICS_STEPS:.0e} a shot may take (hours "
+                            "of simulation); use fewer substeps or a shorter frame range")
     objs = data.get("objects")
     if not isinstance(objs, dict) or not objs:
         raise doc.error(("objects",) if "objects" in data else (),
