@@ -156,3 +156,11 @@ def test_bad_values_in_an_impacts_file(tmp_path, row, message):
     f.write_text(f"- {row}\n")
     code, _, err = run(*FAST, "--impacts", str(f), "-o", str(tmp_path / "p.json"))
     assert code == 2 and message in err and "Traceback" not in err, err
+
+
+@pytest.mark.parametrize("args", [[], ["scene"]])
+def test_a_group_alone_shows_its_help_laid_out(args):
+    # (not flattened into the one-line form of an error)
+    res = CliRunner().invoke(cli, args)
+    assert res.exit_code == 2
+    assert "\nCommands:\n" in res.stderr and not res.stderr.startswith("glassfrac: error:")

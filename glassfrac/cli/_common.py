@@ -23,6 +23,11 @@ class GlassfracGroup(click.Group):
     def main(self, args=None, prog_name=None, standalone_mode=True, **extra):  # noqa: D401
         try:
             rv = super().main(args=args, prog_name=prog_name, standalone_mode=False, **extra)
+        except click.exceptions.NoArgsIsHelpError as e:
+            # `glassfrac` or `glassfrac scene` alone: the help as click lays it out (the
+            # one-line form below is for errors), with click's exit status.
+            click.echo(e.ctx.get_help(), err=True)
+            code = e.exit_code
         except click.exceptions.Abort:
             click.echo("glassfrac: aborted", err=True)
             code = 1
