@@ -115,9 +115,20 @@ def test_bad_mesh_files_and_outputs_that_are_inputs(tmp_path):
     assert "Traceback" not in r.output
 
 
-def test_a_hit_that_cuts_one_piece_only_is_warned_of(tmp_path):
-    # On a pane's edge the pattern lies in the edge's plane and cuts nothing across the pane.
+def test_a_hit_on_the_rim_breaks_the_pane_in_its_plane(tmp_path):
+    # Laid in the plane of the 6 mm edge face hit, the pattern cut nothing across the pane (one
+    # piece); from the edge point in the pane's plane, the cracks fan into the pane.
     r = CliRunner().invoke(cli, ["fracture", "--pane", "0.6m,0.5m,6mm", *FLAGS, "--impact",
-                                 "0.3,0,0", "--velocity", "-10,0,0", "-o", str(tmp_path / "e.glb")])
+                                 "0.3,0,0", "--velocity", "-10,0,0", "-o", str(tmp_path / "e.glb"),
+                                 "--json"])
+    assert r.exit_code == 0, r.output
+    s = json.loads(r.stdout)
+    assert s["path"] == "flat" and s["fragments"] > 3 and "warning" not in r.stderr
+
+
+def test_a_hit_that_cuts_one_piece_only_is_warned_of(tmp_path):
+    r = CliRunner().invoke(cli, ["fracture", "--pane", "0.6m,0.5m,6mm", *FLAGS, "--radials", "0",
+                                 "--rings", "0", "--impact", "0,0,3mm", "--velocity", "0,0,-10",
+                                 "-o", str(tmp_path / "e.glb")])
     assert r.exit_code == 0, r.output
     assert "warning: the cracks cut the mesh into one piece only" in r.stderr

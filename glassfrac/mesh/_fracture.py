@@ -110,6 +110,11 @@ def _thickness_at(mesh: trimesh.Trimesh, point: np.ndarray, normal: np.ndarray) 
     return float(np.ptp(mesh.vertices @ normal))
 
 
+# A hit on a flat pane whose face normal is within this cosine of the pane's plane (84 deg or
+# more from the pane's normal) is on its rim, and breaks the pane in its plane.
+RIM_COS = 0.1
+
+
 def _reframe_slab(slab: Slab, normal: np.ndarray) -> Slab:
     """The same slab seen from the face whose outward normal is ``normal``."""
     if np.dot(slab.frame.axes[2], normal) > 0:
@@ -160,8 +165,15 @@ def fracture(
     density = float(material.density)
 
     slab = detect_slab(mesh)
-    if slab is not None and abs(np.dot(slab.frame.axes[2], first.normal)) > 1 - 1e-9:
+    across = None if slab is None else abs(float(np.dot(slab.frame.axes[2], first.normal)))
+    rim = across is not None and across < RIM_COS
+    if slab is not None and across > 1 - 1e-9:
         slab = _reframe_slab(slab, first.normal)
+        frame, outline, thickness = slab.frame, slab.outline, slab.thickness
+        path = "flat"
+    elif rim:
+        # A hit on the pane's rim: its cracks run into the pane from the edge, in the pane's
+        # plane (laid in the plane of the narrow face hit, they would cut nothing across it).
         frame, outline, thickness = slab.frame, slab.outline, slab.thickness
         path = "flat"
     else:
@@ -174,6 +186,12 @@ def fracture(
         outline = shapely.box(lo[0] - pad, lo[1] - pad, hi[0] + pad, hi[1] + pad)
         thickness = _thickness_at(mesh, first.point, first.normal)
     points2d = [frame.to_local(c.point)[:2] for c in contacts]
+    if rim:
+        # The pattern starts just inside the outline (a point on it is outside the pane for
+        # the generator): half a thickness in from the edge, against the rim's normal.
+        inward = -(frame.axes[:2] @ first.normal)
+        inward /= max(float(np.linalg.norm(inward)), 1e-12)
+        points2d[0] = points2d[0] + 0.5 * thickness * inward
     timings["setup"] = time.perf_counter() - t_start
 
     # --- pattern controls and pattern ---------------------------------------------------
@@ -289,9 +307,9 @@ def fracture(
 
         warnings.warn(
             "the cracks cut the mesh into one piece only, which moves whole: the impact may be "
-            "on a narrow face (a pane's edge: the pattern is laid in the plane of the face hit, "
-            "so hit a broad face), or the cracks stop before they reach across (a short "
-            "--terminate, or --radials 0)",
+            "on a narrow face of a mesh that is not a flat pane (the pattern is laid in the "
+            "plane of the face hit, so hit a broad face), or the cracks stop before they reach "
+            "across (a short --terminate, or --radials 0)",
             GlassfracWarning,
             stacklevel=2,
         )
