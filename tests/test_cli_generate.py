@@ -150,6 +150,7 @@ def test_bad_output_paths_and_inputs_are_never_overwritten(tmp_path):
     ("{position: '0.1m,0.1m', terminate: yes please}", "terminate must be true or false"),
     ("{position: '0.1m,0.1m', jaggedness: true}", "jaggedness must be a finite number, got True"),
     ("{position: '0.1m,0.1m', ring_growth: 0.5}", "ring_growth must be > 1, got 0.5"),
+    ("{position: '0.1m,0.1m', speed: '-3 m/s'}", "impact 1: speed: must be > 0, got -3 m/s"),
 ])
 def test_bad_values_in_an_impacts_file(tmp_path, row, message):
     f = tmp_path / "i.yaml"

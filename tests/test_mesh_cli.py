@@ -55,6 +55,7 @@ def test_fracture_mesh_file_to_usda(tmp_path):
     (["--impact", "0,0,3mm", "--velocity", "0,0,-8", "--seed", "4294967296"], "0<=x<=4294967295"),
     (["--impact", "0,0,3mm", "--velocity", "0,0,-8", "-o", "x.fbx"], "expected a file ending"),
     (["--impact", "0,0", "--velocity", "0,0,-8"], "expected 3 comma-separated"),
+    (["--impact", "0,0", "--velocity", "0,0,-8"], "got '0,0'"),  # as given, no units added
 ])
 def test_bad_input_exits_2(args, message, tmp_path):
     full = ["fracture", "--pane", "0.6m,0.5m,6mm", *FLAGS, *args]
@@ -83,6 +84,24 @@ def test_open_mesh_and_existing_output(tmp_path):
     r = CliRunner().invoke(cli, ["fracture", "--impact", "0,0,0", "--velocity", "0,0,-1",
                                  "-o", str(tmp_path / "a.glb")])
     assert r.exit_code == 2 and "MESH" in r.stderr
+
+
+def test_a_mesh_around_no_volume_is_refused(tmp_path):
+    # A closed sheet (both sides of one triangle) is watertight but has no thickness.
+    src = tmp_path / "sheet.obj"
+    src.write_text("v -1 -1 0\nv 1 -1 0\nv 1 1 0\nf 1 2 3\nf 1 3 2\n")
+    r = CliRunner().invoke(cli, ["fracture", str(src), "--impact", "0.2,-0.2,0", "--velocity",
+                                 "0,0,-3", "-o", str(tmp_path / "o.glb")])
+    assert r.exit_code == 2 and "encloses no volume" in r.stderr, r.output
+    assert not (tmp_path / "o.glb").exists()
+
+
+def test_pane_takes_bare_numbers_in_metres(tmp_path):
+    out = tmp_path / "o.glb"
+    r = CliRunner().invoke(cli, ["fracture", "--pane", "0.6,0.5,6mm", *FLAGS, "--impact",
+                                 "0,0,3mm", "--velocity", "0,0,-8", "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    assert out.stat().st_size > 0
 
 
 def test_bad_mesh_files_and_outputs_that_are_inputs(tmp_path):

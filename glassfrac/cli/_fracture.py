@@ -29,6 +29,9 @@ class Vector(QuantityList):
     def convert(self, value, param, ctx):
         if isinstance(value, tuple):
             return value
+        if len(str(value).split(",")) not in self.counts:
+            # Refused as given (before bare numbers get their unit).
+            return super().convert(str(value), param, ctx)
         parts = []
         for part in str(value).split(","):
             try:
@@ -47,8 +50,9 @@ def _pattern_flags(func):
 
 @click.command("fracture")
 @click.argument("mesh_path", required=False, type=click.Path(dir_okay=False))
-@click.option("--pane", type=QuantityList("length", 3, "1m,1m,6mm"),
-              help="Instead of MESH: a W,H,T box centred at the origin, thickness along z.")
+@click.option("--pane", type=Vector("length", "m", "1,1,6mm"),
+              help="Instead of MESH: a W,H,T box centred at the origin, thickness along z "
+                   "(bare numbers in m).")
 @click.option("--impact", required=True, type=Vector("length", "m", "0,0,3mm"),
               help="Impact point X,Y,Z on the surface (bare numbers in m).")
 @click.option("--velocity", required=True, type=Vector("speed", "m/s", "0,0,-10"),

@@ -154,7 +154,11 @@ def _read_impacts(path: str, defaults: dict[str, Any]) -> list[dict[str, Any]]:
             raise GlassfracError(f"{where}: position must be 'x,y', got {pos!r}")
         position = tuple(parse_quantity(str(v), "length", name=f"{where}: position") for v in parts)
         speed = row.pop("speed", None)
-        speed = defaults["speed"] if speed is None else parse_quantity(str(speed), "speed", name=f"{where}: speed")
+        if speed is None:
+            speed = defaults["speed"]
+        else:
+            speed = parse_quantity(str(speed), "speed", name=f"{where}: speed")
+            positive(f"{where}: speed", speed, "m/s")
         time = row.pop("time", None)
         time = float(i) if time is None else parse_quantity(str(time), "time", name=f"{where}: time")
         overrides = {}
@@ -263,7 +267,6 @@ def generate_cmd(material_name, material_file, youngs, poisson, density, fractur
     param_keys = jr.split(k_params, len(impacts))
     plist = []
     for imp, k in zip(impacts, param_keys):
-        positive("--speed", imp["speed"], "m/s")
         if cal is not None:
             from ..params import Impactor
 

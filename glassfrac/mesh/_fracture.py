@@ -64,8 +64,20 @@ def prepare_mesh(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
             )
     if not mesh.is_winding_consistent:
         trimesh.repair.fix_winding(mesh)
-    if mesh.volume < 0:
+    with np.errstate(invalid="ignore", divide="ignore"):  # trimesh's centre of mass of 0 m^3
+        volume = float(mesh.volume)
+    if volume < 0:
         mesh.invert()
+        volume = -volume
+    # A closed surface around nothing (a sheet with both sides, a flattened box) has no
+    # thickness to break through.
+    extent = float(np.max(mesh.extents))
+    if not volume > 1e-9 * extent ** 3:
+        raise GlassfracError(
+            f"the mesh encloses no volume ({volume:.3g} m^3 inside a "
+            f"{' x '.join(f'{e:.3g}' for e in mesh.extents)} m box): glass must be a solid "
+            "with a thickness; give the sheet a thickness (solidify it) in your modelling tool"
+        )
     return mesh
 
 
