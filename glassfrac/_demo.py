@@ -14,14 +14,13 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import tempfile
 from pathlib import Path
 from typing import Callable
 
 import click
 
 from ._errors import GlassfracError
-from ._paths import check_output_folder
+from ._paths import check_output_folder, temp_folder
 
 # (material preset, thickness [m], speed [m/s], impactor mass [kg], diameter [m], label)
 IMPACTS = [
@@ -354,7 +353,7 @@ def run_demo(outdir: str | Path) -> Path:
     created = not outdir.exists()
     try:
         outdir.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=_TMP_PREFIX, dir=outdir))
+        tmp = temp_folder(outdir, _TMP_PREFIX)
     except OSError as e:
         raise GlassfracError(f"cannot create demo output folder {str(outdir)!r} "
                              f"({e.strerror})") from None

@@ -29,3 +29,34 @@ def check_output_folder(outdir: str | Path, label: str, example: str) -> Path:
         raise GlassfracError(f"cannot write into {str(existing)!r} (permission denied); give "
                              f"another {label}")
     return outdir
+
+
+def temp_folder(outdir: Path, prefix: str) -> Path:
+    """A new temporary folder inside ``outdir`` for a run to write into before it moves its
+    outputs into place, named ``<prefix><host>-<pid>-...``. Folders of that prefix that an
+    earlier run on this host left behind when it was killed (its process is gone) are removed
+    first; those of runs still going, or of other hosts sharing the folder, are kept."""
+    import re
+    import shutil
+    import socket
+    import tempfile
+
+    host = re.sub(r"[^A-Za-z0-9_]", "_", socket.gethostname().split(".")[0]) or "host"
+    mine = re.compile(re.escape(f"{prefix}{host}-") + r"(\d+)-")
+    if os.name == "posix":  # os.kill(pid, 0) only asks on POSIX (on Windows it would kill)
+        for entry in outdir.glob(f"{prefix}{host}-*"):
+            m = mine.match(entry.name)
+            if m and entry.is_dir() and not _alive(int(m.group(1))):
+                shutil.rmtree(entry, ignore_errors=True)
+    return Path(tempfile.mkdtemp(prefix=f"{prefix}{host}-{os.getpid()}-", dir=outdir))
+
+
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` exists on this host (POSIX)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True  # another user's process (or a number no pid can be): keep its folder
+    return True

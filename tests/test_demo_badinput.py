@@ -4,6 +4,9 @@ real ones take minutes); what is tested is the folder handling around them."""
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -128,3 +131,30 @@ def test_clash_found_before_anything_is_moved(tmp_path, sections):
     with pytest.raises(GlassfracError, match="top.json"):
         demo.run_demo(out)
     assert _files(out) == before
+
+
+@pytest.mark.skipif(os.name != "posix", reason="stale folders are found by pid on POSIX only")
+def test_a_killed_runs_temporary_folder_is_removed_by_the_next(tmp_path, sections):
+    from glassfrac._paths import temp_folder
+
+    sections(_top)
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)
+    dead_pid = int(gone.stdout)  # that process has exited
+    out = tmp_path / "demo"
+    out.mkdir()
+    # What a run killed mid-way leaves: its temporary folder, named for this host and its pid.
+    probe = temp_folder(out, demo._TMP_PREFIX)
+    host = probe.name[len(demo._TMP_PREFIX):].split("-")[0]
+    probe.rmdir()
+    stale = out / f"{demo._TMP_PREFIX}{host}-{dead_pid}-abc"
+    running = out / f"{demo._TMP_PREFIX}{host}-{os.getpid()}-def"  # a run still going
+    remote = out / f"{demo._TMP_PREFIX}otherhost{host}-{dead_pid}-ghi"  # another host's
+    for d in (stale, running, remote):
+        d.mkdir()
+        (d / "part.json").write_text("half")
+    r = _run("-o", out)
+    assert r.exit_code == 0, r.output
+    assert not stale.exists()
+    assert running.is_dir() and remote.is_dir()
+    assert (out / "top.json").read_text() == "new top"

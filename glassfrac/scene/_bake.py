@@ -21,14 +21,13 @@ import math
 import os
 import shutil
 import struct
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .._errors import GlassfracError
-from .._paths import check_output_folder
+from .._paths import check_output_folder, temp_folder
 from ._shatter import Shattered
 
 __all__ = ["bake", "check_outdir", "scene_inputs", "write_usd", "write_glb", "write_report",
@@ -401,7 +400,7 @@ def bake(result: Shattered, outdir: str | Path, *, progress=None) -> dict[str, P
     outdir = check_outdir(outdir, scene_inputs(result.scene, result.calibration))
     try:
         outdir.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=".bake-", dir=outdir))
+        tmp = temp_folder(outdir, ".bake-")
     except OSError as e:
         raise GlassfracError(f"cannot create output folder {str(outdir)!r} ({e.strerror})") \
             from None
