@@ -108,3 +108,24 @@ def test_pillows_decompression_bomb_limit_neither_warns_nor_leaks_its_error(tmp_
     monkeypatch.setattr(_load, "MAX_PHOTO_PIXELS", 10_000)  # a user's lower Pillow limit
     with pytest.raises(GlassfracError, match="MAX_IMAGE_PIXELS is 500, set lower than"):
         load_image(tmp_path / "p.png")
+
+
+def test_loading_in_threads_leaves_the_warning_filters_as_they_were(tmp_path, pic):
+    # `glassfrac analyze --workers N` loads photos in threads; Pillow's bomb warning is silenced
+    # in a warnings.catch_warnings, which two threads at once left switched on for good.
+    import threading
+    import warnings
+
+    cv2.imwrite(str(tmp_path / "p.png"), pic[:, :, ::-1])
+    before = list(warnings.filters)
+
+    def load_many():
+        for _ in range(150):
+            load_image(tmp_path / "p.png")
+
+    workers = [threading.Thread(target=load_many) for _ in range(8)]
+    for t in workers:
+        t.start()
+    for t in workers:
+        t.join()
+    assert list(warnings.filters) == before

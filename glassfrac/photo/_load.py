@@ -13,6 +13,7 @@ import contextlib
 import io
 import math
 import re
+import threading
 import warnings
 from pathlib import Path
 
@@ -30,6 +31,10 @@ _PNG_IEND = b"IEND\xaeB`\x82"
 # takes. 160 MP passes the largest camera photos (151 MP) and stays under the size at which
 # Pillow refuses a file as a decompression bomb (179 MP by default).
 MAX_PHOTO_PIXELS = 160_000_000
+# warnings.catch_warnings saves and restores the process's warning filters: two threads in it
+# at once (`glassfrac analyze --workers N` loads photos in threads) restore each other's, and
+# the filter it adds stayed on for good (8 threads reading 300 headers each: every run).
+_PILLOW_LOCK = threading.Lock()
 
 
 def load_image(path: str | Path) -> np.ndarray:
@@ -110,10 +115,12 @@ def _check_complete(path: Path, data: bytes) -> None:
 @contextlib.contextmanager
 def _pillow_quiet():
     """A context in which Pillow's warning of a decompression bomb (a file of over 89 MP) is
-    not shown: the size is checked here (MAX_PHOTO_PIXELS)."""
+    not shown: the size is checked here (MAX_PHOTO_PIXELS). One thread at a time (see
+    _PILLOW_LOCK); Pillow only reads the header in it, or decodes a file whose end marker is
+    missing."""
     from PIL import Image
 
-    with warnings.catch_warnings():
+    with _PILLOW_LOCK, warnings.catch_warnings():
         warnings.simplefilter("ignore", Image.DecompressionBombWarning)
         yield
 
