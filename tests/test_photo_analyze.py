@@ -489,6 +489,51 @@ def test_a_second_crack_map_from_reused_responses_is_the_same_map():
         np.testing.assert_array_equal(getattr(fresh, name), getattr(reused, name), err_msg=name)
 
 
+_BLAS_ORDER = """
+import threading
+import glassfrac.photo._pool as pool
+
+def blas():
+    return [m["num_threads"] for m in pool._controller().info() if m["user_api"] == "blas"]
+
+before = blas()
+entered, leave, left = threading.Event(), threading.Event(), threading.Event()
+
+def first():
+    with pool.one_blas_thread():
+        entered.set()
+        leave.wait(timeout=10)
+    left.set()
+
+other = threading.Thread(target=first)
+other.start()
+assert entered.wait(timeout=10)
+with pool.one_blas_thread():  # second in, first out
+    leave.set()
+    assert left.wait(timeout=10)
+    inside = blas()
+other.join()
+print(before, inside, blas())
+assert all(n == 1 for n in inside), "limit lifted while a thread was inside"
+assert blas() == before, "limits not put back"
+"""
+
+
+def test_analyses_in_threads_put_the_blas_threads_back():
+    # `glassfrac analyze --workers N` runs analyses in threads, each limiting BLAS to one
+    # thread for the centre's scores. The limit must hold while any is inside, and the
+    # process's own limits come back when the last leaves: each restoring what it found, the
+    # first to leave lifted the limit under the others, and the last left 1 for good. (In a
+    # fresh process: after OpenBLAS has run in threads, a limit set on one thread does not
+    # always show on another.)
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-c", _BLAS_ORDER], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
 def test_threads_give_the_same_answer_as_one(monkeypatch, easy):
     # The filter scales (in strips of rows) and the centre's candidate scores run in threads
     # (glassfrac.photo._pool): the crack map, the centre and the count must be the same as

@@ -7,7 +7,16 @@ from __future__ import annotations
 import contextlib
 import functools
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
+
+# Analyses running in threads of their own (`glassfrac analyze --workers N`) share one limit.
+# When each set it and put back what it found on leaving, the first to leave lifted it under
+# the others, and the last put back their limit of 1: BLAS stayed on one thread in the
+# process for good (4 threads x 200 entries, every run).
+_BLAS_LOCK = threading.Lock()
+_blas_users = 0
+_blas_limiter = None
 
 
 def threads(n: int) -> ThreadPoolExecutor:
@@ -22,9 +31,23 @@ def _controller():
     return ThreadpoolController()
 
 
-def one_blas_thread() -> contextlib.AbstractContextManager:
+@contextlib.contextmanager
+def one_blas_thread():
     """A context in which BLAS runs on one thread: inside this module's threads, matrix
     products that each started threads of their own would fight over the same cores (the
     centre's halves took 2.5 times as long), and one thread gives the same numbers on any
-    machine. (The limit holds for the whole process while the context is open.)"""
-    return _controller().limit(limits=1, user_api="blas")
+    machine. (The limit holds for the whole process while any thread is in the context; the
+    last to leave puts back the limits the first found.)"""
+    global _blas_users, _blas_limiter
+    with _BLAS_LOCK:
+        if _blas_users == 0:
+            _blas_limiter = _controller().limit(limits=1, user_api="blas")
+        _blas_users += 1
+    try:
+        yield
+    finally:
+        with _BLAS_LOCK:
+            _blas_users -= 1
+            if _blas_users == 0:
+                _blas_limiter.restore_original_limits()
+                _blas_limiter = None
