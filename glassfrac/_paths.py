@@ -33,15 +33,15 @@ def check_output_folder(outdir: str | Path, label: str, example: str) -> Path:
 
 def temp_folder(outdir: Path, prefix: str) -> Path:
     """A new temporary folder inside ``outdir`` for a run to write into before it moves its
-    outputs into place, named ``<prefix><host>-<pid>-...``. Folders of that prefix that an
-    earlier run on this host left behind when it was killed (its process is gone) are removed
-    first; those of runs still going, or of other hosts sharing the folder, are kept."""
+    outputs into place, named ``<prefix><host>-<pid>-...`` (see :func:`_host_tag`). Folders of
+    that prefix that an earlier run on this host left behind when it was killed (its process is
+    gone) are removed first; those of runs still going, or of other hosts sharing the folder,
+    are kept."""
     import re
     import shutil
-    import socket
     import tempfile
 
-    host = re.sub(r"[^A-Za-z0-9_]", "_", socket.gethostname().split(".")[0]) or "host"
+    host = _host_tag()
     mine = re.compile(re.escape(f"{prefix}{host}-") + r"(\d+)-")
     if os.name == "posix":  # os.kill(pid, 0) only asks on POSIX (on Windows it would kill)
         for entry in outdir.glob(f"{prefix}{host}-*"):
@@ -49,6 +49,21 @@ def temp_folder(outdir: Path, prefix: str) -> Path:
             if m and entry.is_dir() and not _alive(int(m.group(1))):
                 shutil.rmtree(entry, ignore_errors=True)
     return Path(tempfile.mkdtemp(prefix=f"{prefix}{host}-{os.getpid()}-", dir=outdir))
+
+
+def _host_tag() -> str:
+    """Who may tell whether the pid in a temporary folder's name is alive: this host's name
+    and, on Linux, the inode of this process's pid namespace (``_ns<inode>``). Containers that
+    share a folder and a host name but not their pids (each has its own pid namespace) then
+    never take each other's live run for a dead one of their own."""
+    import re
+    import socket
+
+    host = re.sub(r"[^A-Za-z0-9_]", "_", socket.gethostname().split(".")[0]) or "host"
+    try:
+        return f"{host}_ns{os.stat('/proc/self/ns/pid').st_ino}"
+    except OSError:  # no /proc (macOS, Windows): the host's pids are one namespace
+        return host
 
 
 def _alive(pid: int) -> bool:

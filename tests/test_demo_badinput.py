@@ -147,14 +147,19 @@ def test_a_killed_runs_temporary_folder_is_removed_by_the_next(tmp_path, section
     probe = temp_folder(out, demo._TMP_PREFIX)
     host = probe.name[len(demo._TMP_PREFIX):].split("-")[0]
     probe.rmdir()
+    if Path("/proc/self/ns/pid").exists():  # Linux: the name holds the pid namespace too
+        assert host.endswith(f"_ns{os.stat('/proc/self/ns/pid').st_ino}"), host
     stale = out / f"{demo._TMP_PREFIX}{host}-{dead_pid}-abc"
     running = out / f"{demo._TMP_PREFIX}{host}-{os.getpid()}-def"  # a run still going
     remote = out / f"{demo._TMP_PREFIX}otherhost{host}-{dead_pid}-ghi"  # another host's
-    for d in (stale, running, remote):
+    # A container of the same host name with pids of its own (another pid namespace): that
+    # pid may be a live run there.
+    other_ns = out / f"{demo._TMP_PREFIX}{host.split('_ns')[0]}_ns1-{dead_pid}-jkl"
+    for d in (stale, running, remote, other_ns):
         d.mkdir()
         (d / "part.json").write_text("half")
     r = _run("-o", out)
     assert r.exit_code == 0, r.output
     assert not stale.exists()
-    assert running.is_dir() and remote.is_dir()
+    assert running.is_dir() and remote.is_dir() and other_ns.is_dir()
     assert (out / "top.json").read_text() == "new top"
