@@ -42,6 +42,18 @@ RING_WEIGHT = 0.5
 # centre a few px off, and counts with it: where at least POLISH_SUPPORT of the skeleton
 # points at the centre, it is refined once more on the skeleton, within +-1.5 diag / POLISH
 # (150 easy dev photos: exact count 0.947 without this, 0.967 with it).
+# Tried and left (session 22; hard and extreme dev photos, seeds 962420-962479, 60 each): on
+# the hard ones the centre came within 10 px on 0.57 (within 20 px on 0.88), and the count
+# within max(1, 15 %) on 0.53 of those within 10 px against 0.26 of the 19 that were 10-20 px
+# off. Only a quarter of the voting crests lie on the cracks there (within 2 px), and on those
+# 19 photos the found centre outscores the true one under every variant of the score tried
+# (no ring votes, near votes weighted up, cos**16, the sector sum, each crest piece's votes
+# capped): the score, not the search, puts it there. Refinements around the found centre,
+# each worse or no better: the sector score of crests 0.02-0.12 diag away (within 10 px 0.62,
+# within 20 px 0.82), other reaches (0.2-0.58 within 10 px); the point most lines pass within
+# 2-5 px of (crest directions, skeleton directions, Hough segments: 0.13-0.40); the point that
+# makes the polar ridge sharpest along the rays (0.20-0.47); the crushed zone's texture
+# (0.07).
 POLISH = 160.0
 POLISH_SUPPORT = 0.5
 # The centre's stability: the share of HALVES random halves of the crack pieces (connected

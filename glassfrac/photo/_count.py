@@ -143,6 +143,18 @@ PEAK_REL_SPAN = (0.0,)
 # (PATH_MIN 0.25-0.35, PATH_PROM 0.3-1, PATH_TURN 1-3, PATH_CAP 1.5-3, PATH_NULL 15-60,
 # PATH_FAR (1, 0.15)-(3, 0.35)): hard between 0.44 and 0.55 of 120 (0.47 for these; a
 # simulation on the crack maps of the true-centre runs), within the noise.
+# Tried and left (session 22, true centre, dev seeds 962420-962479: 60 hard and extreme, 40
+# easy and medium photos): the path carried on past the annulus, as far as it gains, up to 2
+# or 4 times its outer radius (faint cracks near the impact are often plain further out): the
+# path count alone 0.43 -> 0.53 within max(1, 15 %) on hard, but exact on easy 0.88 -> 0.62,
+# and the reported count hard 0.433 -> 0.467, medium 0.975 -> 0.950, extreme unchanged (the
+# best path of a faint crack turns onto a strong neighbour's and sums its whole length, so
+# the strong crack hides the faint ones beside it); crests kept by hysteresis along the
+# tracks out to 2-3 times the annulus (seeded by tracks at the crest floor, grown at 0.4-1
+# times it): hard 0.15-0.47 against 0.43; the mean ridge along straight lines of the polar
+# image (slopes up to 6-14 rows) through the annulus or out to 3 times it, against the same
+# turned null: hard 0.23-0.42; the crest count kept to crests where the path excess is at
+# least 0-0.4: hard 0.38-0.47.
 PATH_CAP = 2.0
 PATH_TURN = 2.0
 PATH_NULL = 30.0
