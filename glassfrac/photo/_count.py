@@ -154,7 +154,11 @@ PEAK_REL_SPAN = (0.0,)
 # times it): hard 0.15-0.47 against 0.43; the mean ridge along straight lines of the polar
 # image (slopes up to 6-14 rows) through the annulus or out to 3 times it, against the same
 # turned null: hard 0.23-0.42; the crest count kept to crests where the path excess is at
-# least 0-0.4: hard 0.38-0.47.
+# least 0-0.4: hard 0.38-0.47; crests kept where the ridge runs within 26-41 deg of the radius
+# (93 % of the true crests do within 33 deg, 49 % of the others): hard 0.42-0.45, extreme
+# 0.15-0.25; the paths taken one at a time, each blanked (+-3-5 px) before the next is
+# sought, so that a strong crack cannot hide its neighbours, through the annulus or on to 3
+# times it (PATH_MIN 0.2-0.45): the path count alone 0.30-0.52 on hard (0.43 as it is).
 PATH_CAP = 2.0
 PATH_TURN = 2.0
 PATH_NULL = 30.0
