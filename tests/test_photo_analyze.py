@@ -459,6 +459,30 @@ def test_faint_cracks_on_a_quiet_background_are_counted_with_a_lower_floor(monke
     assert not analyze(img).found
 
 
+def test_the_lower_floor_also_serves_a_given_centre(monkeypatch):
+    # Faint cracks (7-9 % of the light) on a smooth gradient: found and counted without the
+    # centre, they were "no cracks found" with it given, as the second look did not run.
+    import glassfrac.photo._analyze as analyze_mod
+    from glassfrac.photo.synth import truth_crossings
+
+    pat = handmade_star(1, n_radial=12, n_rings=1)
+    img, truth = render_photo(pat, seed=1, level="easy", size=(480, 640),
+                              overrides={"background": ("gradient",), "contrast": (0.07, 0.09)})
+    m = analyze(img, center=truth["center_xy"])
+    assert m.found, m.reason
+    assert m.n_radial == truth_crossings(truth, m.count_radius_px)
+    assert any("faint cracks" in w for w in m.warnings)
+    # Fainter still (5-7 %), the second look sees 1 of the 12 with the centre given: no
+    # answer rather than that count (and without the centre, no star either).
+    fainter, _ = render_photo(pat, seed=1, level="easy", size=(480, 640),
+                              overrides={"background": ("gradient",), "contrast": (0.05, 0.07)})
+    for center in (truth["center_xy"], None):
+        m = analyze(fainter, center=center)
+        assert not m.found and m.n_radial is None, (m.n_radial, m.warnings)
+    monkeypatch.setattr(analyze_mod, "FAINT_QUIET", 0.0)
+    assert not analyze(img, center=truth["center_xy"]).found
+
+
 @pytest.mark.parametrize("seed", [1, 5])
 def test_the_lower_floor_makes_no_star_of_text_and_boxes(seed):
     # The same photos with no cracks drawn (nor crushed glass, flakes or glints): quiet, and

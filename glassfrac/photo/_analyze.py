@@ -209,8 +209,9 @@ def analyze(
     50 mm x 50 mm squares are reported. ``tempered``: also report fragment statistics (default:
     when ``pixel_scale`` is given). ``max_side``: longest side of the working image [px]
     (default 1024; without it, a photo whose cracks are wide at that resolution is analysed
-    again at a lower one, see WIDE_PX). Without ``center``, a quiet photo in which no star was
-    found is analysed again with a lower crack threshold (see FAINT_FLOOR). ``keep_debug``
+    again at a lower one, see WIDE_PX). A quiet photo in which no star was found is analysed
+    again with a lower crack threshold (see FAINT_FLOOR; with ``center`` given, see
+    _given_faint_star). ``keep_debug``
     keeps the working maps for :func:`write_overlay`.
     """
     t0 = time.perf_counter()
@@ -227,11 +228,12 @@ def analyze(
             again = _analyze(image, max_side=side, **kw)
             if again.found and not again.warnings and _support(again, center) >= WIDE_SUPPORT:
                 m = again
-    if center is None and not m.found and _quiet(m):
+    if not m.found and _quiet(m):
         # The filter responses of the first look are reused (the crack map's costly part).
         again = _analyze(image, max_side=max_side, floor=FAINT_FLOOR,
                          responses=m._crack_map.responses, **kw)
-        if again.found and _radial_support(again) >= FAINT_SUPPORT:
+        if again.found and _radial_support(again) >= FAINT_SUPPORT and (
+                center is None or _given_faint_star(again)):
             again.warnings.append(
                 f"faint cracks on a quiet background: counted with the crack threshold lowered "
                 f"to a contrast of {100 * FAINT_FLOOR:g}% (no star was found at the usual "
@@ -253,6 +255,19 @@ def _stands(c) -> bool:
         return True
     return c.prominence >= MIN_PROMINENCE and (k >= MIN_STABLE_HALVES_PROMINENT
                                                or c.support >= STABLE_SUPPORT)
+
+
+def _given_faint_star(m: Measurement) -> bool:
+    """Whether the second look at a quiet photo (see FAINT_FLOOR) with its centre given found
+    a star worth reporting: with a given centre the checks that a star is there are skipped
+    (one crack is a count), so at the lower floor, where clutter enters, it must count at
+    least MIN_FOUND_RADIALS cracks, in an interval no wider than the one that warns that the
+    count varies. Giving the impact must not lose what finding it counts (a quiet photo's
+    faint cracks, rendered at 7-9 % of the light, were "no cracks found" with the centre
+    given and counted right without it), but a look that sees 1 of 12 such cracks at 5-7 %
+    is no answer."""
+    lo, hi = m.n_radial_interval
+    return m.n_radial >= MIN_FOUND_RADIALS and hi - lo <= max(2, 0.3 * m.n_radial)
 
 
 def _quiet(m: Measurement) -> bool:
