@@ -30,6 +30,10 @@ MAX_SIDE = 1024
 # The finest scales [px] of ridge_fine, and the share of the strong ridge pixels one polarity
 # must hold for a photo to be treated as one-polarity (on the dev photos, the easy ones,
 # drawn with one polarity, were at or beyond 0.88 / 0.12 but for one; medium ones spread).
+# The finest scale alone (FINE_MAX 1.0, to part dense radials whose strokes run 3-4 px apart,
+# the easy photos' misses by one) was tried and left: on 100 dev photos per level (seeds
+# 962480-962579, found centre) easy exact 0.98 -> 0.95, medium exact 0.63 -> 0.70 but within
+# max(1, 15 %) 0.99 -> 0.96.
 FINE_MAX = 1.8
 SINGLE_POLARITY = 0.9
 # The two-sided test of a ridge (see _two_sided) reads an image smoothed at TWO_SIDED_SMOOTH
