@@ -159,6 +159,18 @@ PEAK_REL_SPAN = (0.0,)
 # 0.15-0.25; the paths taken one at a time, each blanked (+-3-5 px) before the next is
 # sought, so that a strong crack cannot hide its neighbours, through the annulus or on to 3
 # times it (PATH_MIN 0.2-0.45): the path count alone 0.30-0.52 on hard (0.43 as it is).
+# Tried and left (session 23, the same photos and centres): a linear matched filter instead of
+# the ridge (the Weber-contrast image resampled on circles, its second derivative across the
+# rays at 1-1.5 px, averaged along them over 0.2-0.6 of the count radius, straight or slanted
+# by up to 8 rows, the peaks of its magnitude counted above 4-12 robust sigmas of the circle,
+# weak peaks beside a stronger one of the other sign dropped): within max(1, 15 %) on hard
+# 0.03-0.32, on easy 0.28-1.0 (side lobes and slanted cracks split into several peaks); the
+# crest floor at 0.4-2 times ridge_floor (all the hard photos sit at LOW_FLOOR): the crest
+# count alone 0.23-0.40 on hard (0.38 at the floor as it is), and the median of the counts at
+# three to five floors 0.33-0.42; the floor chosen per photo as the lowest at which circles
+# turned at random give few tracks: no use, since the turned circles give many (21 tracks on
+# an easy photo of 6: the links across gaps, LINK_GAP, chain scattered crests), yet with
+# shorter links (LINK_GAP 0-0.2, LINK_PX 1-2) hard falls to 0.35-0.40 (0.43 as it is).
 PATH_CAP = 2.0
 PATH_TURN = 2.0
 PATH_NULL = 30.0

@@ -33,7 +33,13 @@ MAX_SIDE = 1024
 # The finest scale alone (FINE_MAX 1.0, to part dense radials whose strokes run 3-4 px apart,
 # the easy photos' misses by one) was tried and left: on 100 dev photos per level (seeds
 # 962480-962579, found centre) easy exact 0.98 -> 0.95, medium exact 0.63 -> 0.70 but within
-# max(1, 15 %) 0.99 -> 0.96.
+# max(1, 15 %) 0.99 -> 0.96. So was carving those pairs apart where the finest scale sees a
+# valley between them (in a one-polarity map, ridge_fine set to 0 where that scale's response
+# of the other polarity, the strip of glass between two cracks, exceeds 0.5-4 times the low
+# threshold, or that response subtracted): on 160 easy and 60 medium dev photos (seeds
+# 962480-962639 and 962420-962479, true centre) easy exact 0.950 -> 0.950-0.963, medium exact
+# 0.683 -> 0.650-0.683. It parted none of the easy photos counted one short; the counts it
+# changed moved with the circle they were read on.
 FINE_MAX = 1.8
 SINGLE_POLARITY = 0.9
 # The two-sided test of a ridge (see _two_sided) reads an image smoothed at TWO_SIDED_SMOOTH
