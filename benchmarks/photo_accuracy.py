@@ -69,7 +69,14 @@ SEED0 = 7_450_000
 # (glassfrac.photo._count.PATH_FAR, session 15) was chosen on dev seeds 962000-962059, checked
 # on 962060-962119 and then run once on sets A, B and C: within max(1, 15 %) on hard 29/26/27
 # -> 30/26/29 photos of 80, on the hardest 6/5/7 -> 7/8/4, medium 76/75/75 -> 76/75/77, easy
-# unchanged. Seeds 930000-930029 were the dev set of rework 4
+# unchanged. The ridge filter's smoothing done by OpenCV instead of SciPy (session 23, a
+# change of float32 rounding only, for speed) moved 68 of the 960 counts on sets A, B and C,
+# all but 2 of them on hard and extreme photos, through the centre found: within max(1, 15 %)
+# 10 lost and 3 gained (hard 30/28/29 -> 29/27/29 of 80, the hardest 11/9/8 -> 10/8/7, medium
+# 76/76/77 -> 76/75/76), one false star fewer (set C); on the dev seeds 962640-962719, which
+# no choice has seen, 3 lost and 4 gained (hard 36 -> 36, the hardest 11 -> 11, medium 77 ->
+# 78). The centre found on a hard photo hangs on rounding: the figures of these sets move by
+# a photo or two without any change of method. Seeds 930000-930029 were the dev set of rework 4
 # (ridge-crest counting); 920000-920029 were used in rework 3 (dev set), 900000-900039 while
 # reworking the counting (rework 2); earlier development used 0-99, 1000-1099 and 5000-5099.
 # Bin edges of the visibility report (see main).

@@ -513,6 +513,53 @@ def test_a_second_crack_map_from_reused_responses_is_the_same_map():
         np.testing.assert_array_equal(getattr(fresh, name), getattr(reused, name), err_msg=name)
 
 
+def test_the_ridge_filter_hessian_is_scikit_images_to_rounding():
+    # _scale_hessian smooths with OpenCV instead of SciPy (4-15 times as fast); it must stay
+    # the Hessian scikit-image computes, borders included, at every scale the map uses.
+    from skimage.feature import hessian_matrix
+
+    from glassfrac.photo._cracks import _normalise, _scale_hessian, working_gray
+    from glassfrac.photo._load import to_gray
+
+    img, _ = render_photo(handmade_star(2, n_radial=10, n_rings=1), seed=4, level="hard",
+                          size=(200, 260))
+    norm, _ = _normalise(working_gray(to_gray(img))[0])
+    for s in (1.0, 1.8, 3.0):
+        exact = hessian_matrix(norm.astype(np.float64), s, mode="reflect", order="rc",
+                               use_gaussian_derivatives=False)
+        ours = _scale_hessian(norm, s)[:3]
+        theirs = hessian_matrix(norm, s, mode="reflect", order="rc",
+                                use_gaussian_derivatives=False)
+        for o, t, e in zip(ours, theirs, exact, strict=True):
+            assert o.dtype == np.float32 and o.shape == norm.shape
+            scale = float(np.abs(e).max())
+            # float32 rounding, as scikit-image's own float32 result (OpenCV's other reflect
+            # border, or the kernel cut at 3 sigma, fail this)
+            assert np.abs(t - e).max() <= 1e-5 * scale
+            assert np.abs(o - e).max() <= 1e-5 * scale
+
+
+def test_half_angle_is_cos_and_sin_of_half_arctan2():
+    from glassfrac.photo._cracks import _half_angle
+
+    rng = np.random.default_rng(3)
+    a, b = (rng.normal(size=4000) * 10.0 ** rng.integers(-6, 3, 4000) for _ in range(2))
+    # the axes, with both signs of zero, and the tiniest slopes off them
+    a[:6] = [1.0, -1.0, -1.0, 2.0, -3.0, 0.0]
+    b[:6] = [0.0, 0.0, -0.0, -1e-30, 1e-30, 5.0]
+    a, b = a.astype(np.float32), b.astype(np.float32)
+    c, s = _half_angle(a, b)
+    phi = 0.5 * np.arctan2(b.astype(np.float64), a.astype(np.float64))
+    assert c.dtype == s.dtype == np.float32
+    np.testing.assert_allclose(c, np.cos(phi), rtol=0, atol=3e-7)
+    np.testing.assert_allclose(s, np.sin(phi), rtol=0, atol=3e-7)
+    assert s[1] == 1.0 and s[2] == -1.0 and c[1] == c[2] == 0.0  # 0.5 * (+-180 deg)
+    # The origin, whatever the signs of its zeros: no direction, taken as phi = 0.
+    zeros = np.array([0.0, -0.0, 0.0, -0.0], np.float32)
+    c, s = _half_angle(zeros, zeros[[0, 0, 1, 1]])
+    assert list(c) == [1.0] * 4 and not s.any()
+
+
 _BLAS_ORDER = """
 import threading
 import glassfrac.photo._pool as pool

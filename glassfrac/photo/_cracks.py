@@ -208,7 +208,7 @@ def crack_map(
     fine = None
     low_floor = LOW_FLOOR * floor / HIGH_FLOOR
     if auto_high and high <= floor:
-        peaks = [float(np.percentile(np.maximum(b, d)[::2, ::2], 99.9)) for _, b, d, _ in raw]
+        peaks = [float(np.percentile(np.maximum(b, d)[::2, ::2], 99.9)) for _, b, d, *_ in raw]
         if peaks[0] >= SHARP_NOISE * noise and peaks[0] >= 0.5 * max(peaks):
             high = max(1.5 * noise, min(HIGH_MIN, floor), min(floor, HIGH_REL * max(peaks)))
             low_floor = LOW_FLOOR * high / HIGH_FLOOR
@@ -223,7 +223,7 @@ def crack_map(
         """One scale's light and dark responses, each without the other's side lobes (or,
         with one polarity dominant, its few minority cracks kept away from the dominant
         ones), and the crack direction there."""
-        s, bright, dark, phi = r
+        s, bright, dark, cphi, sphi = r
         # A light crack has dark side lobes in the Hessian (and a dark one light lobes), at
         # about half its strength: a response beside a stronger one of the other polarity is
         # such a lobe, not a crack.
@@ -243,9 +243,10 @@ def crack_map(
                 bright = np.where(cv2.dilate(dark, se) < 0.5 * high, bright, 0.0)
             else:
                 dark = np.where(cv2.dilate(bright, se) < 0.5 * high, dark, 0.0)
-        # Along-crack direction: the eigenvector of the smaller-magnitude eigenvalue.
-        along = np.where(bright >= dark, phi, phi + np.pi / 2)
-        return s, bright, dark, np.sin(along), np.cos(along)
+        # Along-crack direction: the eigenvector of the smaller-magnitude eigenvalue, at phi
+        # (that of l1) for a light crack and phi + 90 deg for a dark one: (sin, cos) of it.
+        light = bright >= dark
+        return s, bright, dark, np.where(light, sphi, cphi), np.where(light, cphi, -sphi)
 
     with threads(len(raw)) as pool:
         scales = list(pool.map(suppressed, raw))
@@ -295,7 +296,9 @@ class Responses:
     """The filter responses a crack map is thresholded from (the costly part of
     :func:`crack_map`; kept so that a second map at another threshold floor can reuse them):
     the ``noise`` sigma of the Weber-contrast image, the light and dark ridge responses per
-    scale (``raw``: (sigma, bright, dark, phi) tuples) and the unscaled ``texture``."""
+    scale with the direction of the larger Hessian eigenvalue's eigenvector (``raw``: (sigma,
+    bright, dark, cos phi, sin phi) tuples; phi from the row axis) and the unscaled
+    ``texture``."""
 
     shape: tuple[int, int]
     sigmas: tuple[float, ...]
@@ -326,8 +329,7 @@ def _responses(gray: np.ndarray, sigmas: tuple[float, ...]) -> Responses:
     raw = []
     for k, s in enumerate(sigmas):
         mine = [p for (j, _), p in zip(work, parts) if j == k]
-        bright, dark, phi = (np.concatenate([p[i] for p in mine]) for i in range(3))
-        raw.append((s, bright, dark, phi))
+        raw.append((s, *(np.concatenate([p[i] for p in mine]) for i in range(4))))
     return Responses(gray.shape, tuple(sigmas), noise, raw, texture)
 
 
@@ -347,35 +349,73 @@ def _texture(hess, s: float) -> np.ndarray:
 
 def _scale_hessian(norm: np.ndarray, s: float):
     """The Hessian of ``norm`` at scale ``s`` [px], its eigenvalues and the image smoothed for
-    the two-sided test: (hrr, hrc, hcc, l1, l2, smooth), l1 >= l2."""
-    from skimage.feature import hessian_matrix, hessian_matrix_eigvals
+    the two-sided test: (hrr, hrc, hcc, l1, l2, smooth), l1 >= l2.
 
-    hrr, hrc, hcc = hessian_matrix(norm, s, mode="reflect", order="rc", use_gaussian_derivatives=False)
+    The Hessian is scikit-image's ``hessian_matrix(norm, s, mode="reflect", order="rc",
+    use_gaussian_derivatives=False)`` (finite differences of the Gaussian-smoothed image), with
+    the smoothing done by OpenCV with the same kernel (SciPy's, truncated at 4 sigma) and the
+    same border, in a fifth of SciPy's time and as close to the exact values (against a double
+    precision Hessian, a few 1e-6 of its largest value or less at the three scales: on the
+    working image of a 2 MP photo 4e-7 to 4e-6, scikit-image's float32 result 1e-6 to 7e-6)."""
+    import cv2
+    from skimage.feature import hessian_matrix_eigvals
+
+    radius = int(4.0 * s + 0.5)
+    x = np.arange(-radius, radius + 1, dtype=np.float64)
+    kernel = np.exp(-0.5 * (x / s) ** 2)
+    kernel /= kernel.sum()
+    # Less the image's mean, which the differences drop: OpenCV sums in float32 (SciPy in
+    # double), and about the mean its rounding is 2-3 times smaller than that of SciPy's
+    # float32 result.
+    norm = np.asarray(norm, np.float32)
+    smoothed = cv2.sepFilter2D(norm - np.float32(norm.mean()), -1, kernel, kernel,
+                               borderType=cv2.BORDER_REFLECT)
+    g_r, g_c = np.gradient(smoothed)
+    hrr, hrc, hcc = np.gradient(g_r, axis=0), np.gradient(g_r, axis=1), np.gradient(g_c, axis=1)
     l1, l2 = hessian_matrix_eigvals([hrr, hrc, hcc])
     return hrr, hrc, hcc, l1, l2, _blur(norm, TWO_SIDED_SMOOTH * s)
 
 
 def _strip_response(hess, grid: np.ndarray, s: float, strip: tuple[int, int]):
     """The light and dark ridge responses at scale ``s`` [px] on the rows ``strip`` (start,
-    stop) from that scale's ``hess`` (see _scale_hessian): (bright, dark, phi)."""
+    stop) from that scale's ``hess`` (see _scale_hessian): (bright, dark, cos phi, sin phi),
+    phi the direction of l1's eigenvector in (row, col)."""
     r0, r1 = strip
     hrr, hrc, hcc, l1, l2 = (a[r0:r1] for a in hess[:5])
     smooth = hess[5]
     s2 = s * s
-    phi = 0.5 * np.arctan2(2.0 * hrc, hrr - hcc)  # eigenvector of l1 in (row, col)
+    cphi, sphi = _half_angle(hrr - hcc, 2.0 * hrc)  # eigenvector of l1 in (row, col)
     # A step edge curves as much as a ridge beside it; what tells them apart is the two
     # sides: a light ridge is lighter than both, a step only than one. Each response is
     # scaled by how evenly its two sides (2 sigma across the line) fall off, which also
     # keeps ridges on a smooth ramp of light (the crushed zone's halo) and ridges crowded
     # by a neighbour (near the impact), where subtracting the gradient would drop them.
-    cphi = np.cos(phi).astype(np.float32)
-    sphi = np.sin(phi).astype(np.float32)
     d2s = np.float32(2.0 * s)
     g = grid[:, r0:r1]
     # Normal of a light ridge: phi + 90 deg, i.e. (row, col) = (-sin, cos); of a dark one: phi.
     bright = s2 * (-l2 - np.abs(l1)) * _two_sided(smooth, g, -d2s * sphi, d2s * cphi, +1, r0)
     dark = s2 * (l1 - np.abs(l2)) * _two_sided(smooth, g, d2s * cphi, d2s * sphi, -1, r0)
-    return bright.astype(np.float32), dark.astype(np.float32), phi
+    return bright.astype(np.float32), dark.astype(np.float32), cphi, sphi
+
+
+def _half_angle(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """cos and sin (float32) of half the angle of (a, b), i.e. of 0.5 * arctan2(b, a) in
+    (-90, 90] deg, without the trigonometric functions (which took two fifths of the ridge
+    filter's time): with r = |(a, b)|, cos = sqrt((r + a) / 2r) and |sin| = sqrt((r - a) /
+    2r), the larger of the two taken from r + |a| and the smaller as |b| / sqrt(2 r (r + |a|))
+    so that neither loses digits; (1, 0) where a = b = 0 (zeros of either sign)."""
+    a = np.asarray(a, np.float32)
+    b = np.asarray(b, np.float32)
+    r = np.sqrt(a * a + b * b)  # np.hypot takes eight times as long
+    p = r + np.abs(a)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        big = np.sqrt(p / (2.0 * r))
+        small = np.abs(b) / np.sqrt(2.0 * r * p)
+    flat = r == 0
+    big[flat] = 1.0
+    small[flat] = 0.0
+    right = a >= 0
+    return np.where(right, big, small), np.copysign(np.where(right, small, big), b)
 
 
 def _dominant_polarity(bright: np.ndarray, dark: np.ndarray, high: float) -> str:
@@ -422,20 +462,23 @@ def _two_sided(smooth, grid, oy, ox, sign: int, row0: int = 0) -> np.ndarray:
     import cv2
 
     yy, xx = grid
+    here = smooth[row0:row0 + yy.shape[0]]
     da = db = None
     for f in TWO_SIDED_AT:
-        a = cv2.remap(smooth, xx + f * ox, yy + f * oy, cv2.INTER_LINEAR,
-                      borderMode=cv2.BORDER_REFLECT)
-        b = cv2.remap(smooth, xx - f * ox, yy - f * oy, cv2.INTER_LINEAR,
-                      borderMode=cv2.BORDER_REFLECT)
-        here = smooth[row0:row0 + a.shape[0]]
-        a = sign * (here - a)
-        b = sign * (here - b)
-        da = a if da is None else np.maximum(da, a)
-        db = b if db is None else np.maximum(db, b)
+        fx, fy = (ox, oy) if f == 1 else (f * ox, f * oy)
+        a = cv2.remap(smooth, xx + fx, yy + fy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+        b = cv2.remap(smooth, xx - fx, yy - fy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+        # The drops (sign * (here - a), without the product: the same numbers).
+        if sign > 0:
+            a, b = np.subtract(here, a, out=a), np.subtract(here, b, out=b)
+        else:
+            a, b = np.subtract(a, here, out=a), np.subtract(b, here, out=b)
+        da = a if da is None else np.maximum(da, a, out=da)
+        db = b if db is None else np.maximum(db, b, out=db)
     lo = np.minimum(da, db)
-    hi = np.maximum(np.maximum(da, db), np.float32(1e-6))
-    return np.clip(lo / hi, 0.0, 1.0).astype(np.float32)
+    hi = np.maximum(da, db, out=da)
+    np.maximum(hi, np.float32(1e-6), out=hi)
+    return np.clip(np.divide(lo, hi, out=lo), 0.0, 1.0, out=lo)
 
 
 def _drop_small(mask: np.ndarray, min_size: int) -> np.ndarray:
