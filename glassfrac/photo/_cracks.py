@@ -2,9 +2,10 @@
 
 A crack seen through glass is a thin line that is lighter than what is behind it where it
 catches the light and darker where it does not, often both in one photo. So the map is a
-Sato-style ridge measure of both polarities (Hessian eigenvalues from scikit-image at two
-scales), with the step-edge response of the scene behind the glass removed (a step gives as much
-curvature as a ridge beside it, but a ridge falls off on both sides and a step on one), on an image
+Sato-style ridge measure of both polarities (the eigenvalues of the Hessian of the
+Gaussian-smoothed image at three scales: scikit-image's Hessian, smoothed by OpenCV), with the
+step-edge response of the scene behind the glass removed (a step gives as much curvature as a
+ridge beside it, but a ridge falls off on both sides and a step on one), on an image
 normalised by its local contrast so that cracks in shadow count like cracks in the sky. Pixels
 are kept by hysteresis between two thresholds, small blobs dropped, and the result thinned to
 a one-pixel skeleton. Big photos are reduced to a working resolution first in a way that keeps
