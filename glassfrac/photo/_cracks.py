@@ -59,6 +59,24 @@ STRIP_ROWS = 64
 # medium dev photos (given centre) the exact count went from 0.693 to 0.713 (150 photos) and
 # within +-1 from 0.867 to 0.900 (the first 60), easy ones unchanged.
 MINORITY_APART = 3.0
+# In a map of both polarities (crack_map, the side-lobe rule), tried and left: settling a
+# response from the other polarity along the normal of its crack only (1 to ceil(2.5 s) px
+# each side): dropped as a lobe where that polarity is over 1/0.6 times it, as the strip
+# between two cracks where it is at least 0.6 of it on both sides; the disk as now below 0.2
+# of the low threshold. Two light cracks 6 px apart (hard dev photo 962421, true centre) were
+# both lost to the strip between them under the disk (13 of 23 counted, 19 with this). Within
+# max(1, 15 %), found centre: hard dev photos 962840-962959 45 -> 52 of 120, medium 113 -> 114,
+# extreme 10 -> 10; true centre (962420-962479, 962720-962839): hard 85 -> 88 of 180, medium
+# exact 123 -> 137. But on sets A and B: hard 56 -> 55 of 160, extreme 18 -> 18, medium
+# 151 -> 154, and the crushed zone's radius within 30 % on medium photos 87 % / 86 % -> 63 % /
+# 59 % (median 0.78 of the truth: the disk cleared the felt of fine cracks that the radials'
+# start is read beyond); "rocket" (sharp, whole) became a star (4 of 6 halves, 2 before);
+# crack-free crops 5000336-5000535 13 -> 9 false stars of 200. Keeping the disk where the
+# texture is at least 0.5 (CrackMap.texture) kept the crushed zone (medium dev 0.93 -> 0.93)
+# and the hard gain (45 -> 51) but made "chelsea" a star; not run on A, B, C. Shares of 0.5-0.8
+# (hard 79-94, medium exact 129-139, true centre), no strip rule (medium within 175 -> 169),
+# the rule for the count's fine ridge only (hard 80), and the disk with a share of 0.6
+# instead of 1 and no directions (medium within 116 -> 108 of 120) did worse.
 # The hysteresis thresholds on the ridge strength (Weber contrast) are set from the photo's
 # noise, but not below HIGH_FLOOR and LOW_FLOOR: JPEG blocks and the soft edges of the scene
 # come near them in clean photos. Where the finest scale holds thin lines far above the noise
