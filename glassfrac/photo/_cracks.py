@@ -74,8 +74,10 @@ MINORITY_APART = 3.0
 # crack-free crops 5000336-5000535 13 -> 9 false stars of 200. Keeping the disk where the
 # texture is at least 0.5 (CrackMap.texture) kept the crushed zone (medium dev 0.93 -> 0.93)
 # and the hard gain (45 -> 51), but "rocket" stayed a star (3 of 6 halves, 3.4 spreads) and
-# "chelsea" became one (5 of 6, 2.4 spreads); not run on A, B, C. The star checks sit at their
-# margins on such whole scenes, and any change to the map moves them. Shares of 0.5-0.8
+# "chelsea" became one (5 of 6, 2.4 spreads). On sets A and B it gave hard 56 -> 62 of 160,
+# medium 151 -> 154, but extreme 18 -> 12 (10 -> 6, 8 -> 6), the crushed zone and the false
+# stars (9 of 144) as they were. The star checks sit at their margins on such whole scenes,
+# and any change to the map moves them. Shares of 0.5-0.8
 # (hard 79-94, medium exact 129-139, true centre), no strip rule (medium within 175 -> 169),
 # the rule for the count's fine ridge only (hard 80), and the disk with a share of 0.6
 # instead of 1 and no directions (medium within 116 -> 108 of 120) did worse.
