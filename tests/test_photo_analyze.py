@@ -163,7 +163,8 @@ def test_an_impact_is_found_again_by_halves_of_its_cracks():
     # share of crack pixels pointing at it instead.
     import cv2
 
-    from glassfrac.photo._center import find_center
+    import glassfrac.photo._analyze as analyze_mod
+    from glassfrac.photo._center import HALVES, find_center
     from glassfrac.photo._cracks import crack_map, working_gray
     from glassfrac.photo._load import to_gray
 
@@ -182,7 +183,8 @@ def test_an_impact_is_found_again_by_halves_of_its_cracks():
     assert analyze(img).n_radial == 12
     img, truth = render_photo(handmade_star(2, n_radial=4, n_rings=0), seed=2, level="easy",
                               size=(480, 640))
-    assert centre(img).stability < 0.5
+    # (fewer of its halves find it than a prominent centre needs)
+    assert round(centre(img).stability * HALVES) < analyze_mod.MIN_STABLE_HALVES_PROMINENT
     m = analyze(img)
     assert m.found and m.n_radial == truth["n_radial"] == 4
 
@@ -472,13 +474,21 @@ def test_the_lower_floor_also_serves_a_given_centre(monkeypatch):
     assert m.found, m.reason
     assert m.n_radial == truth_crossings(truth, m.count_radius_px)
     assert any("faint cracks" in w for w in m.warnings)
-    # Fainter still (5-7 %), the second look sees 1 of the 12 with the centre given: no
-    # answer rather than that count (and without the centre, no star either).
-    fainter, _ = render_photo(pat, seed=1, level="easy", size=(480, 640),
-                              overrides={"background": ("gradient",), "contrast": (0.05, 0.07)})
-    for center in (truth["center_xy"], None):
-        m = analyze(fainter, center=center)
-        assert not m.found and m.n_radial is None, (m.n_radial, m.warnings)
+    # Fainter (5-7 %), the second look's skeleton holds 1 of the 12 (this was "no answer"),
+    # but the crests and the paths along them agree on 12 (see the note above
+    # _count.PATH_CAP), with the centre given or found; fainter still (4-5 %), the crack map
+    # is empty: no answer rather than a made-up count.
+    for contrast, found in (((0.05, 0.07), True), ((0.04, 0.05), False)):
+        fainter, t = render_photo(pat, seed=1, level="easy", size=(480, 640),
+                                  overrides={"background": ("gradient",), "contrast": contrast})
+        for center in (t["center_xy"], None):
+            m = analyze(fainter, center=center)
+            assert m.found is found, (contrast, center, m.reason)
+            if found:
+                assert m.n_radial == truth_crossings(t, m.count_radius_px) == 12
+                assert any("faint cracks" in w for w in m.warnings)
+            else:
+                assert m.n_radial is None and m.reason
     monkeypatch.setattr(analyze_mod, "FAINT_QUIET", 0.0)
     assert not analyze(img, center=truth["center_xy"]).found
 

@@ -366,3 +366,35 @@ def test_path_count_follows_faint_cracks_through_clutter(seed):
     assert _tracks(band, 0.5, 0.4, 4.0, crests=crests)[0] > 15
     # the same answer every time (the null's random turns are seeded)
     assert _path_count(both, 1.0, width // 2, 1.0)[0] == n
+
+
+def test_crests_count_where_the_skeleton_misses_faint_cracks_if_their_paths_agree():
+    """Twelve faint radials whose ridge crests stand at 1.5 floors, of which the crack map's
+    skeleton (seeded at the high threshold) holds only one: the crests and the paths along
+    them both give twelve, so twelve is the count (it was the skeleton's one). Scattered
+    clutter crests with the same lone skeleton line stay that one line: their paths do not
+    agree with their crests."""
+    from glassfrac.photo._count import count_cracks
+
+    (skel, ux, uy, c), kw = _twelve_radials(-1, 1.0, 1.5)  # all twelve at 1.5 floors
+    # the first of the twelve (at 0.05 rad), the skeleton's only line
+    p0 = (int(c[0] + 20 * np.cos(0.05)), int(c[1] + 20 * np.sin(0.05)))
+    p1 = (int(c[0] + 240 * np.cos(0.05)), int(c[1] + 240 * np.sin(0.05)))
+    lone = np.zeros_like(skel)
+    cv2.line(lone.view(np.uint8), p0, p1, 1, 1)
+    assert count_cracks(skel, ux, uy, c, **kw).n_radial == 12
+    counts = count_cracks(lone, ux, uy, c, **kw)
+    assert counts.n_radial == 12 and counts.interval[0] <= 12 <= counts.interval[1]
+    # clutter: short strokes in every direction at 1.5 floors, and the one line
+    rng = np.random.default_rng(2)
+    clutter = np.zeros(skel.shape, np.float32)
+    for _ in range(2500):
+        x, y = rng.uniform(0, skel.shape[1], 2)
+        t = rng.uniform(0, np.pi)
+        n = rng.uniform(3, 8)
+        cv2.line(clutter, (int(x), int(y)), (int(x + n * np.cos(t)), int(y + n * np.sin(t))),
+                 1.0, 1, cv2.LINE_AA)
+    cv2.line(clutter, p0, p1, 1.0, 1, cv2.LINE_AA)
+    kw["ridge"] = cv2.GaussianBlur(clutter, (0, 0), 1.0)
+    counts = count_cracks(lone, ux, uy, c, **kw)
+    assert counts.n_radial == 1

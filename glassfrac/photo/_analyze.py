@@ -60,9 +60,23 @@ MIN_PROMINENCE = 2.5
 # 0.090 to 0.042, hard photos within max(1, 15 %) from 0.444 to 0.472 and extreme ones from
 # 0.072 to 0.100. On fresh seeds (962180-962239, 60 photos per level, and 144 fresh crops) false
 # stars went from 0.090 to 0.056, easy ones stayed exact, medium within went from 0.967 to
-# 0.983, hard from 0.383 to 0.400, extreme from 0.067 to 0.050 (one photo).
-MIN_STABLE_HALVES = 5
-MIN_STABLE_HALVES_PROMINENT = 3
+# 0.983, hard from 0.383 to 0.400, extreme from 0.067 to 0.050 (one photo). Those figures were
+# for 5 and 3 of 6 halves; with 24 (see _center.HALVES) the bars are 17 and 13 of 24. (The
+# figures that follow came with the count's rule for faint cracks the skeleton misses, see
+# _count's note above PATH_CAP, which came in at the same time.) On dev photos (seeds
+# 962840-962959, found centre) the hard centres right within 15 px that stand
+# went from 78 to 79 of 90 (extreme 25 -> 24 of 33, medium 118 of 119 both) and the counts
+# within max(1, 15 %) from 45 to 45 hard, 10 to 11 extreme, 113 to 113 medium of 120; false
+# stars on 400 crack-free crops (rng 5000536-5000935) went from 16 to 10, and of the 46
+# sample scenes (sharp and blurred by 2 px) "logo" and the blurred "shepp_logan_phantom"
+# stood before, the sharp "shepp_logan_phantom" after. On benchmarks/photo_accuracy.py's three
+# sets (240 photos a level) within max(1, 15 %) went from 85 to 89 hard, 25 to 28 extreme and
+# 227 to 226 medium (a star of 4 cracks found again by 16 of 24 halves), easy ones unchanged,
+# and false stars from 15 to 10 of 216. At 16 of 24 (sets A and B) that star stood and one
+# more extreme photo was counted within, but one more crack-free photo of the sets, one more
+# of the 400 crops and the blurred "camera" were stars.
+MIN_STABLE_HALVES = 17
+MIN_STABLE_HALVES_PROMINENT = 13
 MIN_PROMINENCE_STABLE = 1.8
 STABLE_SUPPORT = 0.6
 # Wide cracks: the ridge filters' fine scales (up to 1.8 px) see a crack wider than about

@@ -58,8 +58,12 @@ POLISH = 160.0
 POLISH_SUPPORT = 0.5
 # The centre's stability: the share of HALVES random halves of the crack pieces (connected
 # pieces of the crest map, each half about half of them) whose own best centre comes within
-# STABLE_WITHIN of the diagonal of the centre of all of them (see find_center).
-HALVES = 6
+# STABLE_WITHIN of the diagonal of the centre of all of them (see find_center). With 6 halves
+# the share moved by a sixth from one draw of the halves to another: the sharp "camera" (no
+# cracks) had 2 of 6, 9 of 12 and 15 of 24, "immunohistochemistry" 2 of 6 and 10 of 12, so
+# whether a scene passed hung on the draw. 24 halves cost about 40-70 ms more a photo
+# (find_center 72-74 ms with 6, 115-142 ms with 24, 1024 px working side, this 2-core machine).
+HALVES = 24
 STABLE_WITHIN = 0.015
 
 

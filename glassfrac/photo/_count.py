@@ -171,6 +171,15 @@ PEAK_REL_SPAN = (0.0,)
 # turned at random give few tracks: no use, since the turned circles give many (21 tracks on
 # an easy photo of 6: the links across gaps, LINK_GAP, chain scattered crests), yet with
 # shorter links (LINK_GAP 0-0.2, LINK_PX 1-2) hard falls to 0.35-0.40 (0.43 as it is).
+# A count of the crests where the crack map's skeleton holds fewer than two tracks through
+# the annulus stands when the path count agrees with it (within PATH_FAR): the skeleton is
+# seeded at the high hysteresis threshold, which faint cracks under a watermark or a busy
+# strip of the scene may never reach, though their crests and paths are plain. Given the true
+# centre, hard dev photo 962829 (14 cracks) was counted 1 (the crests gave 12); on 240 hard
+# dev photos (seeds 962720-962959) within max(1, 15 %) went from 0.475 to 0.479 (3 counts
+# changed, all from 1); with the centre found (360 photos, seeds 962840-962959) a hard count
+# went from 9 to 5 (6 cracks) and an extreme photo of 18 turned down was counted 13, and on 200
+# crack-free crops (rng 5000536-5000735) no answer changed.
 PATH_CAP = 2.0
 PATH_TURN = 2.0
 PATH_NULL = 30.0
@@ -342,6 +351,11 @@ def count_cracks(
                           peak_rel=peak_rel, pol=pol_ridge)
         return cv2.morphologyEx(b, cv2.MORPH_CLOSE, closer), c
 
+    def path_count():
+        """The count along the cracks' paths through the annulus (see _path_count)."""
+        return _path_count(pol_ridge[:, lo_c:hi_c + 1], ridge_floor, col,
+                           2 * math.pi * max(lo_c + col, 1) / n_theta)
+
     if with_crests:
         band, crests = crest_band(ridge_floor)
     else:
@@ -349,14 +363,20 @@ def count_cracks(
         crests = None
     valid = float(ins[:, lo_c:hi_c + 1].all(axis=1).mean())
     tracks, angles, col, totals = _tracks(band, 0.5, LINK_GAP, link_rows, crests=crests)
-    n_skel = None
+    supported, path = False, None
     if with_crests:
         # The crests refine a count that the crack map itself must support: without two
         # skeleton tracks through the annulus there is no star (a soft scene edge raises
-        # faint crests too).
+        # faint crests too), unless the cracks' paths through the annulus give about as many
+        # as the crests do (within PATH_FAR; see the note above PATH_CAP).
         skel = cv2.morphologyEx(pol[:, lo_c:hi_c + 1].astype(np.uint8), cv2.MORPH_CLOSE, closer)
         n_skel = _tracks(skel, 0.5)[0]
-        if n_skel < 2:
+        supported = n_skel >= 2
+        if not supported and tracks >= 2:
+            path = path_count()
+            n_p = path[0]
+            supported = n_p >= 2 and abs(tracks - n_p) <= max(PATH_FAR[0], PATH_FAR[1] * n_p)
+        if not supported:
             tracks, angles, totals = n_skel, angles[:n_skel], np.full(1, n_skel)
     n_lo = _tracks(band, 0.75, LINK_GAP, link_rows, crests=crests)[0]
     n_hi = _tracks(band, 0.3, LINK_GAP, link_rows, crests=crests)[0]
@@ -364,7 +384,7 @@ def count_cracks(
     # annulus: a fork opening there, or two cracks that touch for a while, make either count
     # as likely.
     held = _held_counts(totals) + [tracks]
-    if with_crests and n_skel >= 2:
+    if supported:
         # And the counts at a crest floor FLOOR_SPAN times lower and higher (where faint
         # cracks and clutter crests stand near the floor, the count hangs on it), and with the
         # relative bar PEAK_REL_SPAN.
@@ -374,12 +394,11 @@ def count_cracks(
         for pr in PEAK_REL_SPAN:
             b, c = crest_band(ridge_floor, pr)
             held.append(_tracks(b, 0.5, LINK_GAP, link_rows, crests=c)[0])
-    if paths and with_crests and n_skel >= 2:
+    if paths and supported:
         # The count along the cracks' paths: where the scene is busy or the cracks faint, the
         # crests of single circles break up or multiply, but the ridge summed along a path
         # still tells a crack (see PATH_FAR).
-        n_path, path_rows = _path_count(pol_ridge[:, lo_c:hi_c + 1], ridge_floor, col,
-                                        2 * math.pi * max(lo_c + col, 1) / n_theta)
+        n_path, path_rows = path if path is not None else path_count()
         held.append(n_path)
         if abs(tracks - n_path) > max(PATH_FAR[0], PATH_FAR[1] * n_path):
             warnings.append(
