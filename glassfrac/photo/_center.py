@@ -61,8 +61,13 @@ POLISH_SUPPORT = 0.5
 # STABLE_WITHIN of the diagonal of the centre of all of them (see find_center). With 6 halves
 # the share moved by a sixth from one draw of the halves to another: the sharp "camera" (no
 # cracks) had 2 of 6, 9 of 12 and 15 of 24, "immunohistochemistry" 2 of 6 and 10 of 12, so
-# whether a scene passed hung on the draw. 24 halves cost about 40-70 ms more a photo
-# (find_center 72-74 ms with 6, 115-142 ms with 24, 1024 px working side, this 2-core machine).
+# whether a scene passed hung on the draw. 24 halves cost about 40-90 ms more a photo
+# (find_center 72-74 ms with 6, 115-142 ms with 24, 1024 px working side, this 2-core machine;
+# the whole analysis of benchmarks/photo_speed.py's 2 MP photo, the two taken in turn in one
+# process, 0.471 -> 0.540 s median, 12 MP 0.846 -> 0.890 s, in a noisy hour when the old code
+# took 0.45-0.50 s in that benchmark against its 0.358 s before). That leaves little of the
+# 0.5 s target for 2 MP: the halves' grid scores (a product per sector with 24 columns) are the
+# place to win it back.
 HALVES = 24
 STABLE_WITHIN = 0.015
 
