@@ -61,13 +61,15 @@ POLISH_SUPPORT = 0.5
 # STABLE_WITHIN of the diagonal of the centre of all of them (see find_center). With 6 halves
 # the share moved by a sixth from one draw of the halves to another: the sharp "camera" (no
 # cracks) had 2 of 6, 9 of 12 and 15 of 24, "immunohistochemistry" 2 of 6 and 10 of 12, so
-# whether a scene passed hung on the draw. 24 halves cost about 40-90 ms more a photo
-# (find_center 72-74 ms with 6, 115-142 ms with 24, 1024 px working side, this 2-core machine;
-# the whole analysis of benchmarks/photo_speed.py's 2 MP photo, the two taken in turn in one
-# process, 0.471 -> 0.540 s median, 12 MP 0.846 -> 0.890 s, in a noisy hour when the old code
-# took 0.45-0.50 s in that benchmark against its 0.358 s before). That leaves little of the
-# 0.5 s target for 2 MP: the halves' grid scores (a product per sector with 24 columns) are the
-# place to win it back.
+# whether a scene passed hung on the draw. Each half is refined as the centre of all is, but
+# decided as soon as the rounds left cannot bring it within STABLE_WITHIN (or take it out),
+# and halves at the same point are scored together (see _stable_share). The answers were the
+# same as with each half refined in full (every field of find_center's result on 120 rendered
+# photos of seeds 964000-964029 and the 18 crack-free scenes), at about half the cost. find_center
+# takes 80-97 ms with 24 halves against 57-66 ms with one (1024 px working side, this 2-core
+# machine); refined in full, 24 halves took 115-142 ms, and the whole analysis of
+# benchmarks/photo_speed.py's 2 MP photo 0.43 s against 0.39 s now (the two in turn in one
+# process).
 HALVES = 24
 STABLE_WITHIN = 0.015
 
@@ -176,6 +178,8 @@ def find_center(
         wgt = (d2 > r_min2) / (np.float32(1.0) + dist * inv)
         vote = wgt * cos8
         if not sectors:
+            if masks is not None:
+                return None, (vote @ masks) / np.maximum(wgt @ masks, 1e-6)
             return vote.sum(-1) / np.maximum(wgt.sum(-1), 1e-6), None
         # Votes summed per direction sector around the candidate and added up under a
         # square root: an impact gets them from all round, a point on one crack (or on a
@@ -219,15 +223,10 @@ def find_center(
     # Each half of the crack pieces on its own: an impact's cracks all point at it, so any
     # half of them finds it again; the best point of a scene's edges is a coincidence of a
     # few lines, which half of them seldom repeat.
-    stable = 0
-    for b in range(masks.shape[1]):
-        keep = masks[:, b] > 0
-        if keep.sum() < 2:
-            continue
-        sub = tuple(a[keep] for a in el)
-        xy, _ = refine(cands[int(np.argmax(half_grid[:, b]))], first, 3, sub)
-        stable += math.hypot(*(xy - best)) <= STABLE_WITHIN * diag
-    stability = stable / max(masks.shape[1], 1)
+    stability = _stable_share(
+        cands[np.argmax(half_grid, axis=0)], first, best, STABLE_WITHIN * diag, masks,
+        lambda c, m: score_chunk(c, False, el, m)[1],
+    )
     if support_from is not None:
         el = _elements(support_from, ux, uy, max_points)
         if el is None:
@@ -239,6 +238,47 @@ def find_center(
         support, ring_support, n_far = _supports(el, best, r_min)
     return Center((float(best[0]), float(best[1])), support, n_far, float(step), ring_support,
                   prominence, stability)
+
+
+def _stable_share(starts, step, best, radius, masks, half_scores, rounds: int = 3) -> float:
+    """The share of the halves (the columns of ``masks``) whose centre, refined from
+    ``starts`` (one point a half) as find_center refines the centre of all (``rounds`` 9 x 9
+    grids, each a quarter of the last), comes within ``radius`` of ``best``.
+    ``half_scores(cands, masks)`` gives each half's plain mean scores of the candidates. A
+    half is decided as soon as the rounds left cannot change the answer, and halves at the
+    same point are scored together (their votes differ only in which elements count)."""
+    n = masks.shape[1]
+    live = [b for b in range(n) if masks[:, b].sum() >= 2]  # a half of under 2 elements fails
+    points = {b: starts[b] for b in live}
+    stable = 0
+    for k in range(rounds + 1):
+        # The most the rounds left can move a point: 1.5 steps along each axis a round.
+        reach = 1.5 * math.sqrt(2.0) * step * sum(0.25 ** j for j in range(rounds - k))
+        undecided = []
+        for b in live:
+            d = math.hypot(*(points[b] - best))
+            if k == rounds:
+                stable += d <= radius
+            elif d + reach < radius - 1e-3:
+                stable += 1
+            elif d - reach <= radius + 1e-3:
+                undecided.append(b)
+        if k == rounds or not undecided:
+            break
+        groups: dict[tuple[float, float], list[int]] = {}
+        for b in undecided:
+            groups.setdefault((float(points[b][0]), float(points[b][1])), []).append(b)
+        offs = np.linspace(-1.5 * step, 1.5 * step, 9)
+        grid = np.stack(np.meshgrid(offs, offs), -1).reshape(-1, 2)
+        for at, bs in groups.items():
+            cands = (np.asarray(at, np.float32) + grid).astype(np.float32)
+            # Near the winner the plain mean is sharper than the sector sum (as in refine).
+            win = np.argmax(half_scores(cands, masks[:, bs]), axis=0)
+            for b, i in zip(bs, win):
+                points[b] = cands[i]
+        live = undecided
+        step /= 4.0
+    return stable / max(n, 1)
 
 
 # The cosines of the sector edges of the upper half-plane, from 180 deg down (see _sectors).
