@@ -75,6 +75,14 @@ MIN_PROMINENCE = 2.5
 # and false stars from 15 to 10 of 216. At 16 of 24 (sets A and B) that star stood and one
 # more extreme photo was counted within, but one more crack-free photo of the sets, one more
 # of the 400 crops and the blurred "camera" were stars.
+# Tried and left (session 26, dev seeds 964000-964239, found centre, and 400 crack-free crops,
+# rng 5000936-5001335): the centres right within 15 px that these checks turn down (47 hard
+# and extreme photos: 8-13 of 24 halves, prominence 1.8-2.5, support 0.2-0.3) look like the
+# best centres of the crops (astronaut, camera, coffee: 9-16 halves, 2.0-2.8, 0.2-0.4), and no
+# third test told them apart: the ridge summed along the best paths through the counting
+# annulus (_count._path_count's excess over its null) at the centre against 8 points 3 or 6 %
+# of the diagonal away was 1.07-2.06 times as high (10th-90th percentile, 6 %) on those
+# photos, 0.95-2.77 on the crops.
 MIN_STABLE_HALVES = 17
 MIN_STABLE_HALVES_PROMINENT = 13
 MIN_PROMINENCE_STABLE = 1.8

@@ -53,7 +53,10 @@ RING_WEIGHT = 0.5
 # within 20 px 0.82), other reaches (0.2-0.58 within 10 px); the point most lines pass within
 # 2-5 px of (crest directions, skeleton directions, Hough segments: 0.13-0.40); the point that
 # makes the polar ridge sharpest along the rays (0.20-0.47); the crushed zone's texture
-# (0.07).
+# (0.07). Nor is the ridge along the cracks' paths a better judge (session 26): on 96 hard
+# and extreme dev photos whose centre was found 30 px or more off (seeds 964000-964239), the
+# ridge summed along the best paths through the counting annulus (_count._path_count's excess
+# over its null) was higher at the true centre than at the found one on 57 % of them.
 POLISH = 160.0
 POLISH_SUPPORT = 0.5
 # The centre's stability: the share of HALVES random halves of the crack pieces (connected

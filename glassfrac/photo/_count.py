@@ -180,6 +180,12 @@ PEAK_REL_SPAN = (0.0,)
 # changed, all from 1); with the centre found (360 photos, seeds 962840-962959) a hard count
 # went from 9 to 5 (6 cracks) and an extreme photo of 18 turned down was counted 13, and on 200
 # crack-free crops (rng 5000536-5000735) no answer changed.
+# Looked at again (session 26, true centre, dev seeds 964000-964239, 240 photos a level, easy
+# 964000-964119), the two counts as they stand, within max(1, 15 %) (easy: exact): the crest
+# count alone hard 105, extreme 42, medium 218, easy 118 of 120; the path count alone 126, 58,
+# 222 and 107; the rule as it is (PATH_FAR) 119, 55, 219 and 118. Other bars (simulated on
+# those counts): (0, 0.1) gives 128, 58, 216 and 114, (1, 0.2) 126, 57, 214 and 118, (3, 0.2)
+# 118, 52, 217 and 118: what hard gains, medium and easy lose, as before.
 PATH_CAP = 2.0
 PATH_TURN = 2.0
 PATH_NULL = 30.0
