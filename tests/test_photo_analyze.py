@@ -189,6 +189,53 @@ def test_an_impact_is_found_again_by_halves_of_its_cracks():
     assert m.found and m.n_radial == truth["n_radial"] == 4
 
 
+def test_the_halves_are_decided_early_as_refining_each_in_full_would():
+    # _stable_share stops refining a half once the rounds left cannot bring it within the
+    # radius or take it out of it, and scores halves at one point together; its share must be
+    # what refining each half on its own through every round gives. Each half here scores
+    # candidates by their distance to a point of its own, near the radius of the centre.
+    from glassfrac.photo._center import _stable_share
+
+    rng = np.random.default_rng(7)
+    offs = np.linspace(-1.5, 1.5, 9)
+    unit = np.stack(np.meshgrid(offs, offs), -1).reshape(-1, 2)
+    early = full = 0
+    for _ in range(200):
+        n = int(rng.integers(1, 9))
+        best = rng.uniform(100, 300, 2).astype(np.float32)
+        radius, step = float(rng.uniform(10, 30)), float(rng.uniform(16, 40))
+        ang = rng.uniform(0, 2 * np.pi, n)
+        dist = radius * rng.uniform(0.3, 1.7, n)
+        targets = best + np.c_[np.cos(ang), np.sin(ang)] * dist[:, None]
+        # Several halves start at one point (as most of a star's do), others elsewhere.
+        starts = np.round(targets / step) * step
+        starts[rng.random(n) < 0.5] = np.round(best / step) * step
+        starts = starts.astype(np.float32)
+        masks = np.vstack([np.eye(n, dtype=np.float32), np.ones((1, n), np.float32)])
+        masks[:n, rng.random(n) < 0.1] = 0.0  # a half of one element fails
+
+        def half_scores(cands, m):
+            own = targets[np.argmax(m[:n], axis=0)]
+            return -((cands[:, None, :] - own[None]) ** 2).sum(-1)
+
+        share = _stable_share(starts, step, best, radius, masks, half_scores)
+        ref = 0
+        for b in range(n):
+            if masks[:, b].sum() < 2:
+                continue
+            p, s = starts[b], step
+            for _ in range(3):
+                cands = (p + unit * s).astype(np.float32)
+                p = cands[int(np.argmax(half_scores(cands, masks[:, [b]])[:, 0]))]
+                s /= 4.0
+            ref += np.hypot(*(p - best)) <= radius
+        assert share == ref / n
+        early += share > 0
+        full += share == 1
+    # (both answers occur, and halves were decided either way)
+    assert 0 < full < early < 200
+
+
 def test_overlay_written(tmp_path, easy):
     import cv2
 
