@@ -186,6 +186,15 @@ PEAK_REL_SPAN = (0.0,)
 # 222 and 107; the rule as it is (PATH_FAR) 119, 55, 219 and 118. Other bars (simulated on
 # those counts): (0, 0.1) gives 128, 58, 216 and 114, (1, 0.2) 126, 57, 214 and 118, (3, 0.2)
 # 118, 52, 217 and 118: what hard gains, medium and easy lose, as before.
+# Tried and left (session 26): a crossing kept only where the best path inwards from it, back
+# to 1.5 times the crushed zone's radius, gathers more ridge than the same circles turned at
+# random give (the excess of _path_count, read at the circle; within 2 rows), since a radial
+# leaves the crushed zone while a letter's stroke or a pebble's edge on the circle does not.
+# On the dev photos (seeds 964000-964239, true centre) within max(1, 15 %) went from 120 to
+# 127 hard, 55 to 54 extreme, 219 to 221 medium (found centre 94 -> 97, 22 -> 22, 220 -> 222);
+# but on sets A and B (found centre) hard 60 -> 61 of 160, extreme 18 -> 15, medium 150 -> 152,
+# easy and false stars unchanged: it mostly took one crossing off a count (25 hard counts
+# changed). A bar of 0.1 floors lost extreme dev photos (27 -> 22 of 120), 0.3 faint cracks.
 PATH_CAP = 2.0
 PATH_TURN = 2.0
 PATH_NULL = 30.0
