@@ -3,7 +3,8 @@
 Patterns come from the JAX generator (glassfrac.pattern.generate) with radial counts 3-24 and
 0-3 rings; each is rendered by glassfrac.photo.synth at every difficulty level. The seeds
 (SEED0 and up) were never used while the analysis was developed, but have since helped accept
-or reject changes; seeds 7670000 on are kept for reporting (see the note at SEED0). Reports per level: exact radial count, within +-1, within +-15 %,
+or reject changes; seeds 7780000 on (set D) are kept for reporting (see the note at SEED0).
+Reports per level: exact radial count, within +-1, within +-15 %,
 within max(1, 15 %), centre error [px], exact ring count, and on crack-free photos how many
 are reported as stars, and the share within max(1, 15 %) by the visibility of the cracks
 (render_photo's ``visibility``: the median over the counted crossings of the crack's signal
@@ -42,7 +43,10 @@ from glassfrac.photo.synth import _SCENES, LEVELS, _scene, render_photo, truth_c
 SEED0 = 7_450_000
 # Seeds 7670000 on (set C) were first run in session 9, once, to report figures that no choice
 # had seen: sets A (SEED0) and B (7560000) had by then helped accept or reject changes (the
-# session 8 and 9 notes say which). Keep C for reporting; choose on the dev seeds.
+# session 8 and 9 notes say which). Sets A, B and C were later run on candidate changes too
+# (see below), and in session 27 set C helped turn one down (_count's note above PATH_CAP), so
+# seeds 7780000 on (set D) were run then, once, on the code as it stood, to report. Keep D for
+# reporting; choose on the dev seeds.
 # The truth radial count is render_photo's ``n_radial``: the crossings of the radial and
 # branch cracks with the circle of radius 1.3 x crushed zone + 2 % of the short side, in the
 # photo's pixels (after the perspective), i.e. the number of cracks leaving the crushed zone,

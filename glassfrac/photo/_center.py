@@ -57,6 +57,12 @@ RING_WEIGHT = 0.5
 # and extreme dev photos whose centre was found 30 px or more off (seeds 964000-964239), the
 # ridge summed along the best paths through the counting annulus (_count._path_count's excess
 # over its null) was higher at the true centre than at the found one on 57 % of them.
+# Nor are votes from long straight pieces only (session 27): the crests kept where a Hough
+# segment of at least 2 % of the diagonal runs (OpenCV's probabilistic Hough on the crest
+# map, within 1 px of it), on 120 dev photos a level (seeds 964000-964119, found centre),
+# put the centre within 10 px on 13 hard photos against 64 with every crest (extreme 1
+# against 29, medium 111 against 120), and the count within max(1, 15 %) on 10 against 46:
+# a faint crack's crests seldom line up into a segment, so most of its votes go.
 POLISH = 160.0
 POLISH_SUPPORT = 0.5
 # The centre's stability: the share of HALVES random halves of the crack pieces (connected

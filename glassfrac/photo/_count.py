@@ -195,6 +195,30 @@ PEAK_REL_SPAN = (0.0,)
 # but on sets A and B (found centre) hard 60 -> 61 of 160, extreme 18 -> 15, medium 150 -> 152,
 # easy and false stars unchanged: it mostly took one crossing off a count (25 hard counts
 # changed). A bar of 0.1 floors lost extreme dev photos (27 -> 22 of 120), 0.3 faint cracks.
+# Tried and left (session 27): a lower cap with a lower bar (one at a time, above, each was
+# within the noise). Capped at 1.4 floors, a sample adds as
+# much whether it is just above the floor or far above it, so a path scores by how much of
+# the annulus it keeps above the floor, not by how strong it is: a few bright pixels of a
+# letter or a pebble no longer make a path, and a faint crack steady above the floor counts
+# as a strong one does. Simulated on the dev photos' polar ridge (seeds 964000-964239, true
+# centre), the path count alone within max(1, 15 %) on hard went from 127 of 240 (cap 2, bar
+# 0.3) to 140 (cap 1.5, bar 0.2), 142 (1.25, 0.2), 143 (1.4, 0.2), 144 (1.25, 0.17; 1.35,
+# 0.2), 135 (1.5, 0.25); a cap of 3, or bars of 0.4-0.5, lose. With the rule (PATH_FAR) as
+# it is, 1.4 and 0.2 took hard from 119 to 132 (25 gained, 12 lost), extreme 58 to 66 (24,
+# 16), medium 219 to 218 (0, 1); easy stayed at 118 of 120 exact. Tried and left with it: the
+# bar raised where the null's own scatter is wide (2-4 robust sigmas): no change; the path
+# carried on past the annulus (to 1.5, 2 or 3 times its outer radius: hard 90-130) or begun
+# nearer the impact (at 0.5 or 0.75 times its inner radius: 125-140). With the centre found
+# (benchmarks/photo_accuracy.py, 80 photos a level; 1.4 and 0.2 against 2 and 0.3), within
+# max(1, 15 %): set A (seed 7450000) hard 0.400 -> 0.4375, extreme 0.1125 both, medium 0.95
+# -> 0.9375, easy exact 0.95 both, false stars 2 of 72 both; set B (7560000) hard 0.35 ->
+# 0.3625, extreme 0.1125 -> 0.1375, medium 0.925 and easy exact 0.9375 both, false stars 4 ->
+# 5 of 72 (a crop of "immunohistochemistry" whose crest crossings all lay on one side, now
+# counted 12 along paths all round); but set C (7670000) hard 0.3625 both (2 gained, 2
+# lost), extreme 0.125 -> 0.075 (1 gained, 5 lost), medium 0.95 -> 0.9375, false stars 4 ->
+# 5 (the same scene, the same way). What it lost were over-counts: the lower bar gives more
+# path crests where the found centre is a little off, and the path count then differs enough
+# from the crest count to be reported.
 PATH_CAP = 2.0
 PATH_TURN = 2.0
 PATH_NULL = 30.0
