@@ -45,8 +45,10 @@ SEED0 = 7_450_000
 # had seen: sets A (SEED0) and B (7560000) had by then helped accept or reject changes (the
 # session 8 and 9 notes say which). Sets A, B and C were later run on candidate changes too
 # (see below), and in session 27 set C helped turn one down (_count's note above PATH_CAP), so
-# seeds 7780000 on (set D) were run then, once, on the code as it stood, to report. Keep D for
-# reporting; choose on the dev seeds.
+# seeds 7780000 on (set D) were run then, once, on the code as it stood, to report. One more
+# candidate was run on A-D in that session (the read rule noted above _count.PLATEAU_WIN): it
+# moved no within figure of D and left its easy exact count at 75 of 80, and was not kept.
+# Keep D for reporting; choose on the dev seeds.
 # The truth radial count is render_photo's ``n_radial``: the crossings of the radial and
 # branch cracks with the circle of radius 1.3 x crushed zone + 2 % of the short side, in the
 # photo's pixels (after the perspective), i.e. the number of cracks leaving the crushed zone,

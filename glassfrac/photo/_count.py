@@ -94,6 +94,18 @@ LOBE_RATIO = 2.5
 # half), a fork that opens near that circle made the count a coin toss: on the 150 easy dev
 # photos (seeds 962000-962149, given centre) 0.873 were exact; read on the longest stretch,
 # 0.920, and counting the crests rather than the band's runs, medium went from 0.653 to 0.693.
+# Tried and left (session 27): where two counts each hold over a quarter of the width, the
+# higher one read rather than the longer-held one (two cracks a few px apart are one crest
+# on the inner circles and two further out). Of the easy photos the held-out sets' analysis
+# missed (17 of 320, sets A-D, found centre) all but one were dense stars of 17-26 cracks
+# read one or two short, and on the five looked at two crossings ran 2.6-4.5 px apart on the
+# circle read. Simulated on each circle's crest totals (true centre; easy dev seeds
+# 964000-964119 and 964240-964399, 280 photos) exact went from 269 to 274 (a fifth of the
+# width: 276; a third: 272), medium exact 79 -> 78 of 120, hard unchanged. On the held-out
+# sets (found centre) easy exact went 76 -> 78 (A), 75 -> 74 (B), 77 -> 76 (C), 75 -> 75
+# (D; 1 gained, 1 lost) of 80: the higher count read further out was as often a crest too
+# many (or a fork's) as two cracks parted. Medium within max(1, 15 %) 76 -> 77 on A, hard
+# 32 -> 33 on A, otherwise no within figure moved, nor any false star.
 PLATEAU_WIN = 5
 # The count's interval also holds every count that lasts over HELD_SHARE of the annulus's
 # width on its middle half (see _held_counts), not only those of stricter and looser track
