@@ -48,6 +48,10 @@ SEED0 = 7_450_000
 # seeds 7780000 on (set D) were run then, once, on the code as it stood, to report. One more
 # candidate was run on A-D in that session (the read rule noted above _count.PLATEAU_WIN): it
 # moved no within figure of D and left its easy exact count at 75 of 80, and was not kept.
+# In session 28 a thin crack beside a wide one found in the photo's contrast
+# (glassfrac.photo._count.SPLIT_PX) was chosen on dev seeds and run on sets A, B and C (easy
+# exact 76/75/77 -> 77/79/77 of 80, nothing else within moved) and kept; D was then run once
+# to report it (easy exact 75 -> 78 of 80, no other figure within max(1, 15 %) moved).
 # Keep D for reporting; choose on the dev seeds.
 # The truth radial count is render_photo's ``n_radial``: the crossings of the radial and
 # branch cracks with the circle of radius 1.3 x crushed zone + 2 % of the short side, in the

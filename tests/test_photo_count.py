@@ -1,6 +1,6 @@
 """Pieces of the radial count: the slanted radial opening, tracks joined across a gap, the
-single-polarity crack map, the fine-scale ridge, the crushed zone's edge, the count's
-interval, the rings and the count along the cracks' paths."""
+single-polarity crack map, the fine-scale ridge, a thin crack beside a wide one, the crushed
+zone's edge, the count's interval, the rings and the count along the cracks' paths."""
 
 from __future__ import annotations
 
@@ -141,6 +141,48 @@ def test_side_lobe_rule_only_where_both_polarities_compete():
         counts[lobes] = _tracks(band, 0.5, crests=crests)[0]
     assert counts == {True: 4, False: 5}
 
+
+
+def _star_with_a_close_pair(offset: float, thin_depth: float = 0.25):
+    """Eight wide dark radials on light glass, and a thin dark crack ``offset`` px beside the
+    first, parallel to it: (gray image, centre)."""
+    h = w = 241
+    c = (120.0, 120.0)
+    g = np.full((h, w), 0.6, np.float32)
+
+    def line(p, q, value, thick):
+        cv2.line(g, tuple(int(round(16 * v)) for v in p), tuple(int(round(16 * v)) for v in q),
+                 value, thick, cv2.LINE_AA, shift=4)
+
+    for a in 0.3 + np.arange(8) * 2 * np.pi / 8:
+        u = np.array([np.cos(a), np.sin(a)])
+        line(np.array(c) + 10 * u, np.array(c) + 118 * u, 0.15, 2)  # about 3.4 px wide
+    u = np.array([np.cos(0.3), np.sin(0.3)])
+    n = np.array([-u[1], u[0]]) * offset
+    line(np.array(c) + 15 * u + n, np.array(c) + 118 * u + n, 0.6 - thin_depth, 1)  # 1.3 px
+    g = cv2.GaussianBlur(g, (0, 0), 0.5)
+    rng = np.random.default_rng(0)
+    return np.clip(g + rng.normal(0, 0.003, g.shape), 0, 1).astype(np.float32), c
+
+
+@pytest.mark.parametrize("offset", [4.0, 5.0])
+def test_a_thin_crack_beside_a_wide_one_is_found_in_the_photos_contrast(offset):
+    """A thin crack 4-5 px beside a wide one has no crest of its own in the ridge (its
+    curvature and the wide one's shoulder cancel), so the crests count eight; the photo's
+    contrast along the circles still peaks on it, and with that contrast the count is nine.
+    Without the thin crack the contrast adds nothing: a wide crack is not split in two."""
+    from glassfrac.photo._count import count_cracks
+    from glassfrac.photo._cracks import weber
+
+    for thin_depth, with_contrast in ((0.25, 9), (0.0, 8)):
+        g, c = _star_with_a_close_pair(offset, thin_depth)
+        cm = crack_map(g, polarity="dark")
+        kw = dict(ridge=cm.ridge_fine, ridge_floor=cm.threshold[1], lobes=False,
+                  crushed_radius=20.0)
+        assert count_cracks(cm.skeleton, cm.ux, cm.uy, c, **kw).n_radial == 8
+        counts = count_cracks(cm.skeleton, cm.ux, cm.uy, c, contrast=-weber(g),
+                              noise=cm.responses.noise, **kw)
+        assert counts.n_radial == with_contrast
 
 
 def test_counting_circles_are_kept_inside_the_photo():

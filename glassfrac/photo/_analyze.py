@@ -322,7 +322,7 @@ def _support(m: Measurement, center) -> float:
 def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug,
              floor: float | None = None, responses=None) -> Measurement:
     """:func:`analyze` at one working resolution (``max_side``, default MAX_SIDE)."""
-    from ._cracks import HIGH_FLOOR, MAX_SIDE, crack_map, working_gray
+    from ._cracks import HIGH_FLOOR, MAX_SIDE, crack_map, weber, working_gray
     from ._center import find_center
     from ._count import count_cracks
 
@@ -380,9 +380,15 @@ def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug
     else:
         wc = (cx * scale, cy * scale)
     m.center_xy = (wc[0] / scale, wc[1] / scale)
+    # In a one-polarity map the photo's contrast, signed so that its cracks are maxima, parts
+    # a thin crack from a wide one beside it that the ridge merges (see _count.SPLIT_PX).
+    contrast = None
+    if cm.polarity_mode in ("light", "dark") and cm.responses is not None:
+        contrast = weber(cm.gray) * np.float32(1 if cm.polarity_mode == "light" else -1)
     counts = count_cracks(cm.skeleton, cm.ux, cm.uy, wc,
                           ridge=cm.ridge_fine, ridge_floor=cm.threshold[1],
-                          lobes=cm.polarity_mode == "both")
+                          lobes=cm.polarity_mode == "both", contrast=contrast,
+                          noise=cm.responses.noise if contrast is not None else 0.0)
     if keep_debug:
         m.debug["counts"] = counts
         m.debug["center"] = wc

@@ -107,6 +107,26 @@ LOBE_RATIO = 2.5
 # many (or a fork's) as two cracks parted. Medium within max(1, 15 %) 76 -> 77 on A, hard
 # 32 -> 33 on A, otherwise no within figure moved, nor any false star.
 PLATEAU_WIN = 5
+# A thin crack 3-5 px beside a wide one of the same polarity has no crest of its own in the
+# ridge: at every scale of the filter its curvature and the opposite curvature of its wide
+# neighbour's shoulder cancel (easy dev photo 964258: a dark crack 0.34 Weber deep, 3.5 px
+# from a wide one, with a strip of glass 0.25 lighter between them, has a fine ridge of 0.5
+# floors). Of the easy dev photos counted one short (true centre), most were such pairs. The
+# photo's own contrast along the circle still rises to a maximum on it, so in a one-polarity
+# map a maximum of the contrast (of the cracks' sign) between CREST_SEP and SPLIT_PX [px of
+# arc] from a crest is a crest too, where it stands above the strip between them by SPLIT_REL
+# of that crest's depth (above the circle's median) and by SPLIT_NOISE noise sigmas. On the
+# easy dev photos (seeds 964000-964119 and 964240-964399, 280) the exact count went from 269
+# to 276 with the true centre and from 270 to 275 with the centre found; on the medium, hard
+# and extreme ones (964000-964119) no count within max(1, 15 %) changed, nor any of the 400
+# crack-free crops' answers but one (9 -> 10 false stars; rng 5000000+i, i = 936-1335). On the
+# held-out sets A, B and C (benchmarks/photo_accuracy.py, found centre) easy exact went from
+# 76, 75 and 77 to 77, 79 and 77 of 80 (8 gained, 3 lost; in 5 of the 11 the circle read
+# moved, and its truth with it), and no within figure of another level moved, nor any false
+# star.
+SPLIT_PX = 6.0
+SPLIT_REL = 0.2
+SPLIT_NOISE = 6.0
 # The count's interval also holds every count that lasts over HELD_SHARE of the annulus's
 # width on its middle half (see _held_counts), not only those of stricter and looser track
 # lengths. On 100 dev photos per level (found centre) the interval then held the truth on
@@ -315,6 +335,8 @@ def count_cracks(
     ridge_floor: float | None = None,
     lobes: bool = True,
     paths: bool = True,
+    contrast: np.ndarray | None = None,
+    noise: float = 0.0,
 ) -> Counts:
     """Count cracks on circles around ``center`` (x, y) [working px]; ``crushed_radius`` [px]
     overrides the measured crushed zone. With ``ridge`` (the continuous ridge strength) and
@@ -322,7 +344,10 @@ def count_cracks(
     crests of the ridge along the circles instead of the skeleton; ``lobes`` drops weak
     crests beside much stronger ones as their side lobes (for a crack map of both
     polarities); ``paths`` also counts along the cracks' paths (see PATH_FAR; with the
-    ridge only)."""
+    ridge only). ``contrast`` (with the ridge, for a one-polarity crack map): the photo's
+    Weber contrast signed so that its cracks are maxima, with its ``noise`` sigma; a thin
+    crack beside a wide one, whose ridge has no crest of its own, is found in it (see
+    SPLIT_PX)."""
     import cv2
 
     h, w = skeleton.shape
@@ -395,11 +420,16 @@ def count_cracks(
     with_crests = ridge is not None and ridge_floor is not None
 
     pol_ridge = _ridge_polar(ridge, center, r_out, n_theta) if with_crests else None
+    split = None
+    if with_crests and contrast is not None:
+        pol_c = _polar_linear(contrast, center, r_out, n_theta, replicate=True)
+        split = [_contrast_peaks(pol_c[:, c], noise, n_theta / (2 * math.pi * max(c, 1)))
+                 for c in range(lo_c, min(hi_c, pol_c.shape[1] - 1) + 1)]
 
     def crest_band(floor, peak_rel=PEAK_REL):
         """The crests of the annulus at ``floor`` and their band, closed along the radius."""
         b, c = _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor, lobes=lobes,
-                          peak_rel=peak_rel, pol=pol_ridge)
+                          peak_rel=peak_rel, pol=pol_ridge, split=split)
         return cv2.morphologyEx(b, cv2.MORPH_CLOSE, closer), c
 
     def path_count():
@@ -558,10 +588,11 @@ def _radial_opening(pol: np.ndarray, length: int = 5, max_slope: int = 2) -> np.
     return best
 
 
-def _ridge_polar(ridge, center, r_out: float, n_theta: int) -> np.ndarray:
-    """The ridge strength on circles around ``center`` out to ``r_out`` (rows: ``n_theta``
-    angles, columns: radius [1 px]), sampled bilinearly and opened by the slanted radial
-    segments of :func:`_radial_opening`."""
+def _polar_linear(img: np.ndarray, center, r_out: float, n_theta: int, *,
+                  replicate: bool = False) -> np.ndarray:
+    """``img`` on circles around ``center`` out to ``r_out`` (rows: ``n_theta`` angles,
+    columns: radius [1 px]), sampled bilinearly; outside the image 0, or with ``replicate``
+    the nearest pixel's value."""
     import cv2
 
     n_r = int(math.ceil(r_out)) + 1
@@ -569,22 +600,31 @@ def _ridge_polar(ridge, center, r_out: float, n_theta: int) -> np.ndarray:
     r = np.arange(n_r, dtype=np.float32)
     mx = (np.float32(center[0]) + np.cos(t)[:, None] * r[None]).astype(np.float32)
     my = (np.float32(center[1]) + np.sin(t)[:, None] * r[None]).astype(np.float32)
-    pol = cv2.remap(ridge.astype(np.float32), mx, my, cv2.INTER_LINEAR,
-                    borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-    return _radial_opening(pol)
+    border = cv2.BORDER_REPLICATE if replicate else cv2.BORDER_CONSTANT
+    return cv2.remap(img.astype(np.float32), mx, my, cv2.INTER_LINEAR, borderMode=border,
+                     borderValue=0)
+
+
+def _ridge_polar(ridge, center, r_out: float, n_theta: int) -> np.ndarray:
+    """The ridge strength on circles around ``center`` out to ``r_out`` (rows: ``n_theta``
+    angles, columns: radius [1 px]), sampled bilinearly and opened by the slanted radial
+    segments of :func:`_radial_opening`."""
+    return _radial_opening(_polar_linear(ridge, center, r_out, n_theta))
 
 
 def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor, *, lobes: bool = True,
-               peak_rel: float = PEAK_REL, pol: np.ndarray | None = None
-               ) -> tuple[np.ndarray, np.ndarray]:
+               peak_rel: float = PEAK_REL, pol: np.ndarray | None = None,
+               split: list | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Where the ridge crests cross each circle of the annulus: (n_theta, radius) masks of
     the peaks of the ridge strength along each circle, sampled bilinearly (a thin crack that
     the rounded samples of a skeleton step over still raises the profile) after the slanted
     radial opening of :func:`_radial_opening` (what runs outwards stays; rings and specks
     drop). Two cracks count as two when their crests are apart, however close their masks,
     which is where skeletons merge. ``pol`` is that opened polar ridge when already made
-    (:func:`_ridge_polar`). Returns the band (the crests dilated by their drift, to follow as
-    tracks) and the crests themselves (to count)."""
+    (:func:`_ridge_polar`). ``split``: the maxima of the photo's signed contrast on each
+    circle of the annulus (:func:`_contrast_peaks`), for the thin cracks beside wide ones
+    that the ridge merges (see SPLIT_PX). Returns the band (the crests dilated by their drift, to follow as tracks) and
+    the crests themselves (to count)."""
     import cv2
     from scipy.signal import find_peaks
 
@@ -610,11 +650,50 @@ def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor, *, lobes: bool 
                 keep &= ~(near & (hts[None, :] > LOBE_RATIO * hts[:, None])).any(axis=1)
             pk, hts = pk[keep], hts[keep]
         pk = pk - pad
-        band[pk[(pk >= 0) & (pk < n_theta)], j] = 1
+        pk = pk[(pk >= 0) & (pk < n_theta)]
+        band[pk, j] = 1
+        if split is not None and len(pk):
+            band[_split_crests(split[min(j, len(split) - 1)], pk, rows_per_px), j] = 1
     # Let a crest drift by about a pixel of arc from one circle to the next (a curved crack, a
     # centre a pixel off) and stay one track.
     k = max(1, int(round(CREST_DRIFT * n_theta / (2 * math.pi * max(lo_c, 1)))))
     return cv2.dilate(band, np.ones((2 * k + 1, 1), np.uint8)), band.astype(bool)
+
+
+def _contrast_peaks(prof: np.ndarray, noise: float, rows_per_px: float):
+    """The maxima of the photo's contrast ``prof`` along a circle (signed so that cracks are
+    maxima; rows: angle, wrapping round) that stand SPLIT_NOISE ``noise`` sigmas above the
+    lower ground on their sides within SPLIT_PX [px of arc]: (rows, their prominences, the
+    profile, its median), for :func:`_split_crests`."""
+    from scipy.signal import find_peaks
+
+    n = len(prof)
+    pad = n // 8
+    ext = np.concatenate((prof[-pad:], prof, prof[:pad]))
+    pk, pr = find_peaks(ext, prominence=max(SPLIT_NOISE * noise, 1e-6),
+                        wlen=2 * int(math.ceil(SPLIT_PX * rows_per_px)) + 1)
+    pk = pk - pad
+    inside = (pk >= 0) & (pk < n)
+    return pk[inside], pr["prominences"][inside], prof, _median(prof)
+
+
+def _split_crests(peaks, crests: np.ndarray, rows_per_px: float) -> np.ndarray:
+    """The rows of a circle where the photo's contrast shows a crack beside one of the
+    ridge's ``crests`` that the ridge merged into it (see SPLIT_PX): of the contrast's maxima
+    ``peaks`` (:func:`_contrast_peaks`), those between CREST_SEP and SPLIT_PX [px of arc] from
+    the nearest crest whose prominence is at least SPLIT_REL of that crest's depth (its
+    contrast over the circle's median)."""
+    pk, prom, prof, median = peaks
+    if not len(pk):
+        return pk
+    n = len(prof)
+    apart = np.abs((pk[:, None] - crests[None, :] + n / 2) % n - n / 2)
+    near = np.argmin(apart, axis=1)
+    d = apart[np.arange(len(pk)), near]
+    depth = prof[crests[near]] - median
+    keep = ((d >= CREST_SEP * rows_per_px) & (d <= SPLIT_PX * rows_per_px) & (depth > 0)
+            & (prom >= SPLIT_REL * depth))
+    return pk[keep]
 
 
 def _median(values: np.ndarray) -> float:

@@ -21,7 +21,7 @@ import numpy as np
 
 from ._pool import threads
 
-__all__ = ["CrackMap", "crack_map", "working_gray"]
+__all__ = ["CrackMap", "crack_map", "weber", "working_gray"]
 
 # Working resolution: the long side is brought into this range. Below it, 1-px cracks of a
 # small photo merge when radials crowd near the centre; above it, the analysis gets slow and
@@ -40,7 +40,8 @@ MAX_SIDE = 1024
 # threshold, or that response subtracted): on 160 easy and 60 medium dev photos (seeds
 # 962480-962639 and 962420-962479, true centre) easy exact 0.950 -> 0.950-0.963, medium exact
 # 0.683 -> 0.650-0.683. It parted none of the easy photos counted one short; the counts it
-# changed moved with the circle they were read on.
+# changed moved with the circle they were read on. (What parts them is the photo's own
+# contrast along the counting circles: glassfrac.photo._count.SPLIT_PX.)
 FINE_MAX = 1.8
 SINGLE_POLARITY = 0.9
 # The two-sided test of a ridge (see _two_sided) reads an image smoothed at TWO_SIDED_SMOOTH
@@ -163,19 +164,27 @@ def working_gray(gray: np.ndarray, *, max_side: int = MAX_SIDE, min_side: int = 
     return gray, 1.0
 
 
-def _normalise(gray: np.ndarray) -> tuple[np.ndarray, float]:
-    """Weber contrast against the local light level; returns (image, noise sigma in it).
+def weber(gray: np.ndarray) -> np.ndarray:
+    """The gray image over its local light level (plus a small offset, below): the contrast
+    image the ridge filters read, in which a crack is as strong in shadow as in the sun.
 
-    Uneven light multiplies everything, cracks included, so dividing by the local mean makes a
-    crack in shadow as strong as one in the sun; the offset stops the near-black parts of a
-    photo (a dashboard, the night) from having their noise blown up.
+    Uneven light multiplies everything, cracks included, hence the division by the local mean;
+    the offset stops the near-black parts of a photo (a dashboard, the night) from having
+    their noise blown up.
     """
     import cv2
 
     h, w = gray.shape
     k = max(15, int(0.04 * max(h, w))) | 1
     mean = cv2.blur(cv2.blur(gray, (k, k)), (k, k))
-    norm = gray / (mean + 0.15)
+    return gray / (mean + 0.15)
+
+
+def _normalise(gray: np.ndarray) -> tuple[np.ndarray, float]:
+    """:func:`weber` of ``gray`` and the noise sigma in it: (image, sigma)."""
+    import cv2
+
+    norm = weber(gray)
     fine = norm - cv2.GaussianBlur(norm, (0, 0), 1.0)
     # Noise from the flattest twentieth of the photo: elsewhere cracks and scene dominate the
     # fine residue (a dicing pattern is all cracks).
