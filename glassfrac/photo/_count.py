@@ -623,8 +623,8 @@ def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor, *, lobes: bool 
     which is where skeletons merge. ``pol`` is that opened polar ridge when already made
     (:func:`_ridge_polar`). ``split``: the maxima of the photo's signed contrast on each
     circle of the annulus (:func:`_contrast_peaks`), for the thin cracks beside wide ones
-    that the ridge merges (see SPLIT_PX). Returns the band (the crests dilated by their drift, to follow as tracks) and
-    the crests themselves (to count)."""
+    that the ridge merges (see SPLIT_PX). Returns the band (the crests dilated by their
+    drift, to follow as tracks) and the crests themselves (to count)."""
     import cv2
     from scipy.signal import find_peaks
 
@@ -681,7 +681,7 @@ def _split_crests(peaks, crests: np.ndarray, rows_per_px: float) -> np.ndarray:
     """The rows of a circle where the photo's contrast shows a crack beside one of the
     ridge's ``crests`` that the ridge merged into it (see SPLIT_PX): of the contrast's maxima
     ``peaks`` (:func:`_contrast_peaks`), those between CREST_SEP and SPLIT_PX [px of arc] from
-    the nearest crest whose prominence is at least SPLIT_REL of that crest's depth (its
+    the nearest crest and with a prominence of at least SPLIT_REL of that crest's depth (its
     contrast over the circle's median)."""
     pk, prom, prof, median = peaks
     if not len(pk):
