@@ -185,6 +185,22 @@ def test_a_thin_crack_beside_a_wide_one_is_found_in_the_photos_contrast(offset):
         assert counts.n_radial == with_contrast
 
 
+def test_contrast_maxima_on_a_flat_top_are_dropped_quietly():
+    """A wide flat top (an overexposed patch) holds a maximum with no lower ground within the
+    window: it has no prominence and is dropped, without find_peaks' warning on stderr."""
+    import warnings
+
+    from glassfrac.photo._count import _contrast_peaks
+
+    prof = np.zeros(400, np.float32)
+    prof[100:160] = 1.0
+    prof[200] = 0.5
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        rows, prom, _, _ = _contrast_peaks(prof, 0.01, 1.0)
+    assert rows.tolist() == [200] and prom.tolist() == [0.5]
+
+
 def test_counting_circles_are_kept_inside_the_photo():
     """An impact 150 px from the photo's edge with a crushed zone measured too wide (faint
     cracks start late in the crack map): the counting circles would mostly leave the photo.

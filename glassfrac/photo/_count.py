@@ -665,13 +665,19 @@ def _contrast_peaks(prof: np.ndarray, noise: float, rows_per_px: float):
     maxima; rows: angle, wrapping round) that stand SPLIT_NOISE ``noise`` sigmas above the
     lower ground on their sides within SPLIT_PX [px of arc]: (rows, their prominences, the
     profile, its median), for :func:`_split_crests`."""
+    import warnings
+
     from scipy.signal import find_peaks
 
     n = len(prof)
     pad = n // 8
     ext = np.concatenate((prof[-pad:], prof, prof[:pad]))
-    pk, pr = find_peaks(ext, prominence=max(SPLIT_NOISE * noise, 1e-6),
-                        wlen=2 * int(math.ceil(SPLIT_PX * rows_per_px)) + 1)
+    with warnings.catch_warnings():
+        # A maximum on a flat stretch as wide as the window has no lower ground in it: its
+        # prominence is 0 (so it is dropped), which find_peaks reports with a warning.
+        warnings.filterwarnings("ignore", "some peaks have a prominence of 0", RuntimeWarning)
+        pk, pr = find_peaks(ext, prominence=max(SPLIT_NOISE * noise, 1e-6),
+                            wlen=2 * int(math.ceil(SPLIT_PX * rows_per_px)) + 1)
     pk = pk - pad
     inside = (pk >= 0) & (pk < n)
     return pk[inside], pr["prominences"][inside], prof, _median(prof)
