@@ -123,7 +123,9 @@ PLATEAU_WIN = 5
 # held-out sets A, B and C (benchmarks/photo_accuracy.py, found centre) easy exact went from
 # 76, 75 and 77 to 77, 79 and 77 of 80 (8 gained, 3 lost; in 5 of the 11 the circle read
 # moved, and its truth with it), and no within figure of another level moved, nor any false
-# star.
+# star. Tried and left: the same in maps of both polarities, each crest read against the
+# contrast of its own sign (a maximum of the contrast and of its negative): on the medium dev
+# photos (964000-964119, true centre) exact 79 -> 74 of 120, within max(1, 15 %) 108 -> 109.
 SPLIT_PX = 6.0
 SPLIT_REL = 0.2
 SPLIT_NOISE = 6.0
