@@ -617,6 +617,96 @@ def test_half_angle_is_cos_and_sin_of_half_arctan2():
     assert list(c) == [1.0] * 4 and not s.any()
 
 
+def test_select_is_np_where_bit_for_bit():
+    # select replaces np.where on the crack map's images: it must give the very same bits,
+    # signed zeros, infinities and NaNs included, for floats and the int8 polarity.
+    from glassfrac.photo._cracks import select
+
+    rng = np.random.default_rng(5)
+    cond = rng.random((64, 80)) < 0.4
+    a = rng.normal(size=cond.shape).astype(np.float32)
+    b = rng.normal(size=cond.shape).astype(np.float32)
+    a.flat[:4] = [-0.0, np.inf, -np.inf, np.nan]
+    b.flat[4:8] = [-0.0, np.nan, 0.0, -np.inf]
+    i, j = (rng.integers(-128, 128, cond.shape, dtype=np.int8) for _ in range(2))
+    for x, y in ((a, b), (i, j), (a[:, ::2], b[:, ::2])):
+        c = cond[:, : x.shape[1]]
+        got, want = select(c, x, y), np.where(c, x, y)
+        assert got.dtype == want.dtype and got.shape == want.shape
+        assert got.tobytes() == want.tobytes()
+        assert select(c, x).tobytes() == np.where(c, x, np.zeros_like(x)).tobytes()
+    with pytest.raises(TypeError):
+        select(cond, a, b.astype(np.float64))
+
+
+def test_hysteresis_is_scikit_images():
+    from skimage.filters import apply_hysteresis_threshold
+
+    from glassfrac.photo._cracks import _hysteresis
+
+    rng = np.random.default_rng(6)
+    img = cv2_blur(rng.random((120, 150)).astype(np.float32))
+    for low, high in ((0.45, 0.55), (0.5, 0.5), (0.6, 0.5), (0.0, 0.58), (0.3, 2.0)):
+        np.testing.assert_array_equal(_hysteresis(img, low, high),
+                                      apply_hysteresis_threshold(img, low, high))
+    # neighbours across the diagonal are not connected
+    img = np.zeros((8, 8), np.float32)
+    img[2, 2], img[3, 3], img[2, 3] = 1.0, 0.5, 0.0
+    assert _hysteresis(img, 0.4, 0.8).sum() == 1
+
+
+def cv2_blur(a):
+    import cv2
+
+    return cv2.GaussianBlur(a, (0, 0), 2.0)
+
+
+def test_crests_at_a_higher_floor_are_read_off_the_lowest_floors():
+    # The count reads the crests of its circles at three floors off one search at the lowest:
+    # at each floor they must be those a search at that floor finds.
+    from scipy.signal import find_peaks
+
+    from glassfrac.photo._count import CREST_HEIGHT, CREST_SEP, _crest_candidates
+
+    rng = np.random.default_rng(7)
+    pol = cv2_blur(rng.random((720, 40)).astype(np.float32) ** 4) * 4.0
+    lo_c, hi_c, base = 10, 30, 0.05
+    cands = _crest_candidates(pol, lo_c, hi_c, base)
+    pad = pol.shape[0] // 8
+    for floor in (base, 1.3 * base, 2.0 * base, 4.0 * base):
+        for (pk, hts, prom, rows_per_px), c in zip(cands, range(lo_c, hi_c + 1), strict=True):
+            ext = np.concatenate((pol[-pad:, c], pol[:, c], pol[:pad, c]))
+            want, _ = find_peaks(ext, height=CREST_HEIGHT * floor, prominence=0.5 * floor,
+                                 distance=max(1, int(round(CREST_SEP * rows_per_px))))
+            sel = (hts >= CREST_HEIGHT * floor) & (prom >= 0.5 * floor)
+            np.testing.assert_array_equal(pk[sel], want - pad)
+            assert sel.sum() > 2
+
+
+def test_the_analysis_runs_blas_on_one_thread(monkeypatch, easy):
+    # Its small matrix products gain nothing from BLAS threads, which spin on the cores the
+    # analysis' own threads need: all of it runs with BLAS on one thread, and the process's
+    # limits come back after.
+    import glassfrac.photo._analyze as analyze_mod
+    import glassfrac.photo._pool as pool
+
+    def blas():
+        return [m["num_threads"] for m in pool._controller().info() if m["user_api"] == "blas"]
+
+    seen = []
+    real = analyze_mod.to_gray
+
+    def spy(image):
+        seen.append(blas())
+        return real(image)
+
+    before = blas()
+    monkeypatch.setattr(analyze_mod, "to_gray", spy)
+    analyze(easy[0])
+    assert seen and all(n == 1 for n in seen[0]) and len(seen[0]) >= 2
+    assert blas() == before
+
+
 _BLAS_ORDER = """
 import threading
 import glassfrac.photo._pool as pool
@@ -649,7 +739,7 @@ assert blas() == before, "limits not put back"
 
 def test_analyses_in_threads_put_the_blas_threads_back():
     # `glassfrac analyze --workers N` runs analyses in threads, each limiting BLAS to one
-    # thread for the centre's scores. The limit must hold while any is inside, and the
+    # thread (see test_the_analysis_runs_blas_on_one_thread). The limit must hold while any is inside, and the
     # process's own limits come back when the last leaves: each restoring what it found, the
     # first to leave lifted the limit under the others, and the last left 1 for good. (In a
     # fresh process: after OpenBLAS has run in threads, a limit set on one thread does not

@@ -21,6 +21,7 @@ import numpy as np
 from .._errors import GlassfracError
 from ._center import HALVES
 from ._load import load_image, to_gray
+from ._pool import one_blas_thread
 
 __all__ = ["Measurement", "analyze"]
 
@@ -242,6 +243,23 @@ def analyze(
         image = load_image(image)
     kw = dict(center=center, pixel_scale=pixel_scale, tempered=tempered, file=file,
               keep_debug=keep_debug)
+    # BLAS on one thread: the analysis runs its independent pieces in threads of its own
+    # (glassfrac.photo._pool), and its few small matrix products (the centre's votes, a
+    # density estimate) gain nothing from more; left to start threads of their own, those
+    # spin on the cores the pieces need (a 2 MP photo took a fifth more CPU time on two
+    # cores, and 5-10 % longer).
+    with one_blas_thread():
+        m = _looks(image, max_side, center, kw)
+    m._crack_map = None
+    if keep_debug and m.debug and m.debug.get("crack_map") is not None:
+        m.debug["crack_map"].responses = None  # tens of MB the overlay does not need
+    return _done(m, t0)
+
+
+def _looks(image: np.ndarray, max_side: int | None, center, kw: dict) -> Measurement:
+    """The looks :func:`analyze` takes at ``image``: the first, and again at a lower working
+    resolution (wide cracks) or a lower crack threshold (a quiet photo) where that one asks
+    for it; ``kw`` holds the rest of _analyze's arguments."""
     m = _analyze(image, max_side=max_side, **kw)
     width = (m.crack_width_px or 0.0) * (m.working_scale or 0.0)  # [working px]
     if max_side is None and m.fragments is None and width > WIDE_PX:
@@ -262,10 +280,7 @@ def analyze(
                 "one); check the overlay"
             )
             m = again
-    m._crack_map = None
-    if keep_debug and m.debug and m.debug.get("crack_map") is not None:
-        m.debug["crack_map"].responses = None  # tens of MB the overlay does not need
-    return _done(m, t0)
+    return m
 
 
 def _stands(c) -> bool:

@@ -23,6 +23,7 @@ import math
 
 import numpy as np
 
+from ._cracks import select
 from ._pool import one_blas_thread, threads
 
 __all__ = ["Center", "find_center"]
@@ -308,7 +309,7 @@ def _sectors(vx, vy, dist):
     for e in _SECTOR_COS[1:]:
         above += cos > e
     # (along -x no edge is below the cosine, which would give sector 2 n: the last one instead)
-    sector = np.where(vy >= 0, np.int8(2 * n) - np.maximum(above, np.int8(1)), above - np.int8(1))
+    sector = select(vy >= 0, np.int8(2 * n) - np.maximum(above, np.int8(1)), above - np.int8(1))
     # Straight up (vx 0, vy < 0) falls on an edge, which atan2 puts in the sector above it.
     sector[(vx == 0) & (vy < 0)] = n // 2
     return sector

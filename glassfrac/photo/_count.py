@@ -355,9 +355,8 @@ def count_cracks(
     h, w = skeleton.shape
     cx, cy = center
     short = min(h, w)
-    yy, xx = np.mgrid[0:h, 0:w]
-    dx = xx - cx
-    dy = yy - cy
+    dx = np.arange(w) - cx  # a row and a column, broadcast (the same numbers as a grid)
+    dy = (np.arange(h) - cy)[:, None]
     dist = np.hypot(dx, dy) + 1e-9
     cosr = np.abs(ux * dx + uy * dy) / dist
     k3 = np.ones((3, 3), np.uint8)
@@ -428,10 +427,14 @@ def count_cracks(
         split = [_contrast_peaks(pol_c[:, c], noise, n_theta / (2 * math.pi * max(c, 1)))
                  for c in range(lo_c, min(hi_c, pol_c.shape[1] - 1) + 1)]
 
+    # The crests at the lowest floor the count reads them at, for all the floors.
+    candidates = (_crest_candidates(pol_ridge, lo_c, hi_c, ridge_floor * min((1.0, *FLOOR_SPAN)))
+                  if with_crests else None)
+
     def crest_band(floor, peak_rel=PEAK_REL):
         """The crests of the annulus at ``floor`` and their band, closed along the radius."""
         b, c = _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor, lobes=lobes,
-                          peak_rel=peak_rel, pol=pol_ridge, split=split)
+                          peak_rel=peak_rel, split=split, candidates=candidates)
         return cv2.morphologyEx(b, cv2.MORPH_CLOSE, closer), c
 
     def path_count():
@@ -616,7 +619,8 @@ def _ridge_polar(ridge, center, r_out: float, n_theta: int) -> np.ndarray:
 
 def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor, *, lobes: bool = True,
                peak_rel: float = PEAK_REL, pol: np.ndarray | None = None,
-               split: list | None = None) -> tuple[np.ndarray, np.ndarray]:
+               split: list | None = None, candidates: list | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
     """Where the ridge crests cross each circle of the annulus: (n_theta, radius) masks of
     the peaks of the ridge strength along each circle, sampled bilinearly (a thin crack that
     the rounded samples of a skeleton step over still raises the profile) after the slanted
@@ -625,24 +629,20 @@ def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor, *, lobes: bool 
     which is where skeletons merge. ``pol`` is that opened polar ridge when already made
     (:func:`_ridge_polar`). ``split``: the maxima of the photo's signed contrast on each
     circle of the annulus (:func:`_contrast_peaks`), for the thin cracks beside wide ones
-    that the ridge merges (see SPLIT_PX). Returns the band (the crests dilated by their
-    drift, to follow as tracks) and the crests themselves (to count)."""
+    that the ridge merges (see SPLIT_PX). ``candidates``: the crests of the annulus at a
+    floor at most ``floor`` (:func:`_crest_candidates`), to read the crests at several floors
+    off one search. Returns the band (the crests dilated by their drift, to follow as
+    tracks) and the crests themselves (to count)."""
     import cv2
-    from scipy.signal import find_peaks
 
-    n_r = int(math.ceil(r_out)) + 1
-    if pol is None:
-        pol = _ridge_polar(ridge, center, r_out, n_theta)
+    if candidates is None:
+        if pol is None:
+            pol = _ridge_polar(ridge, center, r_out, n_theta)
+        candidates = _crest_candidates(pol, lo_c, hi_c, floor)
     band = np.zeros((n_theta, hi_c - lo_c + 1), np.uint8)
-    pad = n_theta // 8
-    for j, c in enumerate(range(lo_c, hi_c + 1)):
-        prof = pol[:, min(c, n_r - 1)]
-        rows_per_px = n_theta / (2 * math.pi * max(c, 1))
-        # Crests closer than CREST_SEP are one crack seen by two filter scales.
-        ext = np.concatenate((prof[-pad:], prof, prof[:pad]))
-        pk, pr = find_peaks(ext, height=CREST_HEIGHT * floor, prominence=0.5 * floor,
-                            distance=max(1, int(round(CREST_SEP * rows_per_px))))
-        hts = pr["peak_heights"]
+    for j, (pk, hts, prom, rows_per_px) in enumerate(candidates):
+        sel = (hts >= CREST_HEIGHT * floor) & (prom >= 0.5 * floor)
+        pk, hts = pk[sel], hts[sel]
         strong = hts >= 2.0 * floor
         if strong.any():
             keep = hts >= peak_rel * _median(hts[strong])
@@ -651,7 +651,6 @@ def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor, *, lobes: bool 
                 near = np.abs(pk[:, None] - pk[None, :]) <= LOBE_PX * rows_per_px
                 keep &= ~(near & (hts[None, :] > LOBE_RATIO * hts[:, None])).any(axis=1)
             pk, hts = pk[keep], hts[keep]
-        pk = pk - pad
         pk = pk[(pk >= 0) & (pk < n_theta)]
         band[pk, j] = 1
         if split is not None and len(pk):
@@ -660,6 +659,31 @@ def _peak_band(ridge, center, r_out, n_theta, lo_c, hi_c, floor, *, lobes: bool 
     # centre a pixel off) and stay one track.
     k = max(1, int(round(CREST_DRIFT * n_theta / (2 * math.pi * max(lo_c, 1)))))
     return cv2.dilate(band, np.ones((2 * k + 1, 1), np.uint8)), band.astype(bool)
+
+
+def _crest_candidates(pol: np.ndarray, lo_c: int, hi_c: int, floor: float) -> list:
+    """The crests of the opened polar ridge ``pol`` (:func:`_ridge_polar`) on each circle
+    ``lo_c`` .. ``hi_c`` [px] at ``floor`` or above: per circle (rows, heights, prominences,
+    rows per px of arc), with rows around the seam (the angle wraps round: rows below 0 and
+    from n_theta on are the turn's other end) and prominences not yet thresholded. A crest
+    that stands at a higher floor is among these with the same height and prominence (the
+    maxima closer than CREST_SEP are settled tallest first, whatever the floor), so the
+    crests at several floors are these with their heights and prominences thresholded (see
+    :func:`_peak_band`)."""
+    from scipy.signal import find_peaks
+
+    n_theta, n_r = pol.shape
+    pad = n_theta // 8
+    out = []
+    for c in range(lo_c, hi_c + 1):
+        prof = pol[:, min(c, n_r - 1)]
+        rows_per_px = n_theta / (2 * math.pi * max(c, 1))
+        # Crests closer than CREST_SEP are one crack seen by two filter scales.
+        ext = np.concatenate((prof[-pad:], prof, prof[:pad]))
+        pk, pr = find_peaks(ext, height=CREST_HEIGHT * floor, prominence=(None, None),
+                            distance=max(1, int(round(CREST_SEP * rows_per_px))))
+        out.append((pk - pad, pr["peak_heights"], pr["prominences"], rows_per_px))
+    return out
 
 
 def _contrast_peaks(prof: np.ndarray, noise: float, rows_per_px: float):

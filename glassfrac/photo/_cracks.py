@@ -21,7 +21,7 @@ import numpy as np
 
 from ._pool import threads
 
-__all__ = ["CrackMap", "crack_map", "weber", "working_gray"]
+__all__ = ["CrackMap", "crack_map", "select", "weber", "working_gray"]
 
 # Working resolution: the long side is brought into this range. Below it, 1-px cracks of a
 # small photo merge when radials crowd near the centre; above it, the analysis gets slow and
@@ -224,7 +224,6 @@ def crack_map(
     ones a crest on each (the radial count reads it).
     """
     import cv2
-    from skimage.filters import apply_hysteresis_threshold
     from skimage.morphology import skeletonize
 
     if responses is None or responses.shape != gray.shape or responses.sigmas != tuple(sigmas):
@@ -263,8 +262,8 @@ def crack_map(
             se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * math.ceil(2.5 * s) + 1,) * 2)
             bright_max = cv2.dilate(bright, se)
             dark_max = cv2.dilate(dark, se)
-            bright = np.where(bright > dark_max, bright, 0.0)
-            dark = np.where(dark > bright_max, dark, 0.0)
+            bright = select(bright > dark_max, bright)
+            dark = select(dark > bright_max, dark)
         else:
             # One polarity dominates, but a few cracks of the other may be there (light
             # cracks where the scene behind is dark): they are kept away from the dominant
@@ -272,13 +271,13 @@ def crack_map(
             # glass between them compete with them.
             se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * math.ceil(MINORITY_APART * s) + 1,) * 2)
             if polarity == "dark":
-                bright = np.where(cv2.dilate(dark, se) < 0.5 * high, bright, 0.0)
+                bright = select(cv2.dilate(dark, se) < 0.5 * high, bright)
             else:
-                dark = np.where(cv2.dilate(bright, se) < 0.5 * high, dark, 0.0)
+                dark = select(cv2.dilate(bright, se) < 0.5 * high, dark)
         # Along-crack direction: the eigenvector of the smaller-magnitude eigenvalue, at phi
         # (that of l1) for a light crack and phi + 90 deg for a dark one: (sin, cos) of it.
         light = bright >= dark
-        return s, bright, dark, np.where(light, sphi, cphi), np.where(light, cphi, -sphi)
+        return s, bright, dark, select(light, sphi, cphi), select(light, cphi, -sphi)
 
     with threads(len(raw)) as pool:
         scales = list(pool.map(suppressed, raw))
@@ -287,10 +286,10 @@ def crack_map(
         if s <= FINE_MAX:
             fine = strength if fine is None else np.maximum(fine, strength)
         better = strength > best
-        np.copyto(best, strength, where=better)
-        np.copyto(pol, np.where(bright >= dark, np.int8(1), np.int8(-1)), where=better)
-        np.copyto(ux, sin_a, where=better, casting="same_kind")
-        np.copyto(uy, cos_a, where=better, casting="same_kind")
+        best = select(better, strength, best)
+        pol = select(better, (bright >= dark).view(np.int8) * np.int8(2) - np.int8(1), pol)
+        ux = select(better, sin_a, ux)
+        uy = select(better, cos_a, uy)
     ridge = np.maximum(best, 0.0)
     fine = ridge if fine is None else np.maximum(fine, 0.0)
     # The borders of the image are edges of the filters' padding, not cracks.
@@ -298,7 +297,7 @@ def crack_map(
     for a in (ridge, fine):
         a[:m] = a[-m:] = 0
         a[:, :m] = a[:, -m:] = 0
-    mask = apply_hysteresis_threshold(ridge, low, high)
+    mask = _hysteresis(ridge, low, high)
     diag = math.hypot(*gray.shape)
     if min_size is None:
         min_size = max(10, int(0.006 * diag))
@@ -318,7 +317,7 @@ def crack_map(
     crest = ridge_crest & mask
     crest = cv2.morphologyEx(crest.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
     skeleton = skeletonize(crest.astype(bool) & mask)
-    pol = np.where(mask, pol, 0).astype(np.int8)
+    pol = select(mask, pol)
     return CrackMap(gray, ridge, mask, skeleton, ux, uy, pol, texture, scale, (high, low), fine,
                     polarity, faint, responses)
 
@@ -345,7 +344,7 @@ def _responses(gray: np.ndarray, sigmas: tuple[float, ...]) -> Responses:
     first each scale's Hessian, then the per-pixel rest in strips of rows of every scale
     (more pieces than cores keep them all busy; the same numbers as in one piece)."""
     norm, noise = _normalise(gray)
-    grid = np.mgrid[0:gray.shape[0], 0:gray.shape[1]].astype(np.float32)
+    grid = np.indices(gray.shape, dtype=np.float32)  # (np.mgrid: 25 times as long)
     rows = gray.shape[0]
     step = max(STRIP_ROWS, -(-rows // 4))
     strips = [(r, min(rows, r + step)) for r in range(0, rows, step)]
@@ -411,7 +410,9 @@ def _scale_hessian(norm: np.ndarray, s: float):
 def _strip_response(hess, grid: np.ndarray, s: float, strip: tuple[int, int]):
     """The light and dark ridge responses at scale ``s`` [px] on the rows ``strip`` (start,
     stop) from that scale's ``hess`` (see _scale_hessian): (bright, dark, cos phi, sin phi),
-    phi the direction of l1's eigenvector in (row, col)."""
+    phi the direction of l1's eigenvector in (row, col). Where a response's curvature term is
+    not positive, so is the response (its value there is some number <= 0, which the crack
+    map reads as none)."""
     r0, r1 = strip
     hrr, hrc, hcc, l1, l2 = (a[r0:r1] for a in hess[:5])
     smooth = hess[5]
@@ -422,11 +423,20 @@ def _strip_response(hess, grid: np.ndarray, s: float, strip: tuple[int, int]):
     # scaled by how evenly its two sides (2 sigma across the line) fall off, which also
     # keeps ridges on a smooth ramp of light (the crushed zone's halo) and ridges crowded
     # by a neighbour (near the impact), where subtracting the gradient would drop them.
+    bright_c = -l2 - np.abs(l1)
+    dark_c = l1 - np.abs(l2)
+    # The curvature terms are never both positive (-l2 > |l1| and l1 > |l2| exclude each
+    # other), so each pixel's sides are read once: across a light ridge where its term is
+    # positive, across a dark one elsewhere.
+    light = bright_c > 0
     d2s = np.float32(2.0 * s)
-    g = grid[:, r0:r1]
     # Normal of a light ridge: phi + 90 deg, i.e. (row, col) = (-sin, cos); of a dark one: phi.
-    bright = s2 * (-l2 - np.abs(l1)) * _two_sided(smooth, g, -d2s * sphi, d2s * cphi, +1, r0)
-    dark = s2 * (l1 - np.abs(l2)) * _two_sided(smooth, g, d2s * cphi, d2s * sphi, -1, r0)
+    across_c, across_s = d2s * cphi, d2s * sphi
+    oy = select(light, -across_s, across_c)
+    ox = select(light, across_c, across_s)
+    sides = _two_sided(smooth, grid[:, r0:r1], oy, ox, light, r0)
+    bright = s2 * bright_c * sides
+    dark = s2 * dark_c * sides
     return bright.astype(np.float32), dark.astype(np.float32), cphi, sphi
 
 
@@ -438,16 +448,29 @@ def _half_angle(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     so that neither loses digits; (1, 0) where a = b = 0 (zeros of either sign)."""
     a = np.asarray(a, np.float32)
     b = np.asarray(b, np.float32)
-    r = np.sqrt(a * a + b * b)  # np.hypot takes eight times as long
-    p = r + np.abs(a)
+    # (in place where it can be: fresh arrays cost as much as the arithmetic)
+    r = a * a
+    t = b * b
+    r += t
+    np.sqrt(r, out=r)  # np.hypot takes eight times as long
+    p = np.abs(a)
+    p += r
+    two_r = np.multiply(r, np.float32(2.0))
     with np.errstate(invalid="ignore", divide="ignore"):
-        big = np.sqrt(p / (2.0 * r))
-        small = np.abs(b) / np.sqrt(2.0 * r * p)
+        big = np.divide(p, two_r)
+        np.sqrt(big, out=big)
+        np.multiply(two_r, p, out=t)
+        np.sqrt(t, out=t)
+        small = np.abs(b)
+        np.divide(small, t, out=small)
     flat = r == 0
     big[flat] = 1.0
     small[flat] = 0.0
     right = a >= 0
-    return np.where(right, big, small), np.copysign(np.where(right, small, big), b)
+    # (both are at least +0, so the sign bit of b is copied by setting it)
+    sin = select(right, small, big).view(np.int32)
+    sin |= b.view(np.int32) & _SIGN_BIT
+    return select(right, big, small), sin.view(np.float32)
 
 
 def _dominant_polarity(bright: np.ndarray, dark: np.ndarray, high: float) -> str:
@@ -477,40 +500,56 @@ def _crest(ridge: np.ndarray, ux: np.ndarray, uy: np.ndarray) -> np.ndarray:
     the normal to the crack direction ``ux, uy``)."""
     import cv2
 
-    h, w = ridge.shape
-    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    yy, xx = np.indices(ridge.shape, dtype=np.float32)
     nx, ny = -uy, ux
     a = cv2.remap(ridge, xx + nx, yy + ny, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     b = cv2.remap(ridge, xx - nx, yy - ny, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     return (ridge >= a) & (ridge >= b) & (ridge > 0)
 
 
-def _two_sided(smooth, grid, oy, ox, sign: int, row0: int = 0) -> np.ndarray:
+def _two_sided(smooth, grid, oy, ox, light, row0: int = 0) -> np.ndarray:
     """How evenly ``smooth`` falls off on both sides of each pixel, at the offsets ``oy, ox``
     [px] across the line (times each of TWO_SIDED_AT, the larger drop per side): min/max of
-    the two drops (light ridges: ``sign`` +1, dark: -1), 0 where one side does not drop (a
-    step edge), 1 for a symmetric ridge. ``grid`` is the (row, col) of the pixels to test:
-    the rows of ``smooth`` from ``row0`` on (a strip, see _responses)."""
+    the two drops (downwards where ``light``, a bool per pixel: a light ridge; upwards
+    elsewhere), 0 where one side does not drop (a step edge), 1 for a symmetric ridge.
+    ``grid`` is the (row, col) of the pixels to test: the rows of ``smooth`` from ``row0`` on
+    (a strip, see _responses)."""
     import cv2
 
     yy, xx = grid
     here = smooth[row0:row0 + yy.shape[0]]
+    flip = np.left_shift((~light).view(np.int8).astype(np.int32), 31)  # the sign bit, for dark
     da = db = None
     for f in TWO_SIDED_AT:
         fx, fy = (ox, oy) if f == 1 else (f * ox, f * oy)
         a = cv2.remap(smooth, xx + fx, yy + fy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
         b = cv2.remap(smooth, xx - fx, yy - fy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
-        # The drops (sign * (here - a), without the product: the same numbers).
-        if sign > 0:
-            a, b = np.subtract(here, a, out=a), np.subtract(here, b, out=b)
-        else:
-            a, b = np.subtract(a, here, out=a), np.subtract(b, here, out=b)
+        # The drops: here - a for a light ridge, a - here for a dark one (its negative: the
+        # sign bit flipped, the same number).
+        a, b = np.subtract(here, a, out=a), np.subtract(here, b, out=b)
+        a.view(np.int32)[...] ^= flip
+        b.view(np.int32)[...] ^= flip
         da = a if da is None else np.maximum(da, a, out=da)
         db = b if db is None else np.maximum(db, b, out=db)
     lo = np.minimum(da, db)
     hi = np.maximum(da, db, out=da)
     np.maximum(hi, np.float32(1e-6), out=hi)
     return np.clip(np.divide(lo, hi, out=lo), 0.0, 1.0, out=lo)
+
+
+def _hysteresis(image: np.ndarray, low: float, high: float) -> np.ndarray:
+    """The pixels above ``low`` connected (4-neighbours) to one above ``high``: scikit-image's
+    ``apply_hysteresis_threshold`` (the same mask), with OpenCV's connected components in a
+    third of its time."""
+    import cv2
+
+    low = min(low, high)
+    above_low = image > low
+    n, labels = cv2.connectedComponents(above_low.view(np.uint8), connectivity=4)
+    seeded = np.zeros(n, bool)
+    seeded[labels[image > high]] = True
+    seeded[0] = False  # the pixels at or below low
+    return seeded[labels]
 
 
 def _drop_small(mask: np.ndarray, min_size: int) -> np.ndarray:
@@ -522,3 +561,26 @@ def _drop_small(mask: np.ndarray, min_size: int) -> np.ndarray:
     keep = extent >= min_size
     keep[0] = False
     return keep[labels]
+
+
+_SIGN_BIT = np.int32(-(2 ** 31))
+_INT_OF_SIZE = {1: np.int8, 2: np.int16, 4: np.int32, 8: np.int64}
+
+
+def select(cond: np.ndarray, a: np.ndarray, b: np.ndarray | None = None) -> np.ndarray:
+    """``np.where(cond, a, b)`` (``b`` None: zeros) for arrays of one dtype and shape, bit
+    for bit, in a quarter of its time: np.where branches on each element, and a mask of crack
+    pixels makes the branches unpredictable (3.6 ms against 0.9 ms on a 768 x 1024 float32
+    image); this selects with bit masks."""
+    a = np.asarray(a)
+    kind = _INT_OF_SIZE[a.dtype.itemsize]
+    ones = np.negative(cond.view(np.int8).astype(kind))  # all bits set where cond
+    out = a.view(kind) & ones
+    if b is not None:
+        b = np.asarray(b)
+        if b.dtype != a.dtype or b.shape != a.shape:
+            raise TypeError(f"select: a and b differ ({a.dtype} {a.shape}, {b.dtype} {b.shape})")
+        np.invert(ones, out=ones)
+        ones &= b.view(kind)
+        out |= ones
+    return out.view(a.dtype)

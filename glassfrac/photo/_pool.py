@@ -26,6 +26,10 @@ def threads(n: int) -> ThreadPoolExecutor:
 
 @functools.lru_cache(maxsize=None)
 def _controller():
+    """The BLAS libraries of the process, found once: the analysis' own libraries (OpenCV
+    and SciPy each bring an OpenBLAS besides NumPy's) are loaded first, so that all are."""
+    import cv2  # noqa: F401
+    import scipy.linalg  # noqa: F401
     from threadpoolctl import ThreadpoolController
 
     return ThreadpoolController()
