@@ -52,6 +52,11 @@ SEED0 = 7_450_000
 # (glassfrac.photo._count.SPLIT_PX) was chosen on dev seeds and run on sets A, B and C (easy
 # exact 76/75/77 -> 77/79/77 of 80, nothing else within moved) and kept; D was then run once
 # to report it (easy exact 75 -> 78 of 80, no other figure within max(1, 15 %) moved).
+# In session 29 the analysis was made faster (commit b9d0030: the same numbers but where two
+# crests of one circle tie in height, which the count's crests at three floors now settle
+# alike); all four sets were run once on it: hard within max(1, 15 %) on A 32 -> 33 of 80,
+# no other summary figure of any set moved (11 of the 1280 records changed, on hard and extreme
+# photos: an interval bound, the circle read on, a warning).
 # Keep D for reporting; choose on the dev seeds.
 # The truth radial count is render_photo's ``n_radial``: the crossings of the radial and
 # branch cracks with the circle of radius 1.3 x crushed zone + 2 % of the short side, in the

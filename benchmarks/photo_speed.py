@@ -1,8 +1,9 @@
 """Speed of ``glassfrac.photo.analyze`` on 2 MP and 12 MP photos (medians of several runs).
 
 The photos are rendered (medium level) from a hand-made star at 1200x1600 and 3000x4000 px;
-the time covers the analysis of the decoded array, and separately decode + analysis of a JPEG
-file. Writes benchmarks/results/photo_speed.json.
+the time covers the analysis of the decoded array (wall clock, and the CPU time of all the
+process' threads, which other load on the machine sways less), and separately decode +
+analysis of a JPEG file. Writes benchmarks/results/photo_speed.json.
 
     .venv/bin/python benchmarks/photo_speed.py [--runs 5]
 """
@@ -37,18 +38,21 @@ def main():
             path = Path(d) / "p.jpg"
             cv2.imwrite(str(path), img[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 90])
             analyze(img)  # warm-up: imports and caches
-            arr, full = [], []
+            arr, cpu, full = [], [], []
             for _ in range(args.runs):
-                t = time.perf_counter()
+                t, c = time.perf_counter(), time.process_time()
                 m = analyze(img)
                 arr.append(time.perf_counter() - t)
+                cpu.append(time.process_time() - c)
                 t = time.perf_counter()
                 analyze(path)
                 full.append(time.perf_counter() - t)
         res = {"array_s_median": float(np.median(arr)), "file_s_median": float(np.median(full)),
+               "array_cpu_s_median": float(np.median(cpu)),
                "target_s": targets[name], "n_radial": m.n_radial, "truth": truth["n_radial"]}
         out["results"][name] = res
-        print(f"{name}: analyze(array) {res['array_s_median']:.3f} s, analyze(jpeg file) "
+        print(f"{name}: analyze(array) {res['array_s_median']:.3f} s (CPU time, all threads: "
+              f"{res['array_cpu_s_median']:.3f} s), analyze(jpeg file) "
               f"{res['file_s_median']:.3f} s (target {targets[name]} s)")
     p = Path(__file__).parent / "results" / "photo_speed.json"
     p.write_text(json.dumps(out, indent=1))

@@ -448,21 +448,11 @@ def _half_angle(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     so that neither loses digits; (1, 0) where a = b = 0 (zeros of either sign)."""
     a = np.asarray(a, np.float32)
     b = np.asarray(b, np.float32)
-    # (in place where it can be: fresh arrays cost as much as the arithmetic)
-    r = a * a
-    t = b * b
-    r += t
-    np.sqrt(r, out=r)  # np.hypot takes eight times as long
-    p = np.abs(a)
-    p += r
-    two_r = np.multiply(r, np.float32(2.0))
+    r = np.sqrt(a * a + b * b)  # np.hypot takes eight times as long
+    p = r + np.abs(a)
     with np.errstate(invalid="ignore", divide="ignore"):
-        big = np.divide(p, two_r)
-        np.sqrt(big, out=big)
-        np.multiply(two_r, p, out=t)
-        np.sqrt(t, out=t)
-        small = np.abs(b)
-        np.divide(small, t, out=small)
+        big = np.sqrt(p / (2.0 * r))
+        small = np.abs(b) / np.sqrt(2.0 * r * p)
     flat = r == 0
     big[flat] = 1.0
     small[flat] = 0.0
