@@ -485,6 +485,36 @@ def test_wide_cracks_are_counted_at_a_lower_resolution():
     assert not m.found or abs(m.n_radial - truth_crossings(truth, m.count_radius_px)) > 1
 
 
+def test_no_second_look_for_wide_cracks_where_the_first_sees_no_star(monkeypatch):
+    # scikit-image's brick wall: its mortar lines measure wider than WIDE_PX, but only about a
+    # quarter of its crack pieces point at the best centre, and the second look keeps a star
+    # only where WIDE_SUPPORT (0.75) do. It is skipped, and taken, it changes nothing.
+    import skimage.data
+
+    import glassfrac.photo._analyze as analyze_mod
+
+    looks = []
+    real = analyze_mod._analyze
+
+    def spy(image, **kw):
+        looks.append(kw["max_side"])
+        return real(image, **kw)
+
+    monkeypatch.setattr(analyze_mod, "_analyze", spy)
+    img = skimage.data.brick()
+    m = analyze(img)
+    assert not m.found and looks == [None]
+    assert m.crack_width_px * m.working_scale > analyze_mod.WIDE_PX
+    assert m.tried["center_support"] < analyze_mod.WIDE_FIRST_SUPPORT
+    monkeypatch.setattr(analyze_mod, "WIDE_FIRST_SUPPORT", 0.0)
+    looks.clear()
+    again = analyze(img)
+    assert looks[0] is None and looks[1] is not None  # the second look ran...
+    first, second = m.to_dict(), again.to_dict()
+    first.pop("seconds"), second.pop("seconds")
+    assert first == second  # ...in vain
+
+
 # A smooth background behind text, boxes and a watermark: their strong edges keep the crack
 # map's floor and the count's relative bars up, while the cracks are drawn at 9-12 % of the
 # light.

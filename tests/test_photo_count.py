@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from glassfrac.photo._center import N_SECTORS, _sectors
-from glassfrac.photo._count import _median, _radial_opening, _rings, _tracks
+from glassfrac.photo._count import _lined_up, _median, _radial_opening, _rings, _tracks
 from glassfrac.photo._cracks import crack_map
 
 
@@ -71,6 +71,35 @@ def test_a_track_broken_by_a_ring_counts_once():
     band2[90, 22:] = 1
     assert _tracks(band2, 0.5, link_gap=0.4, link_rows=4)[0] == 1
 
+
+
+def test_pieces_line_up_as_a_loop_over_every_pair_finds_them():
+    # 700 short pieces (more than one block of 512) at random places of a band 360 rows
+    # around (the seam included) and 60 columns across; pairs found as the spec reads, one
+    # pair at a time.
+    rng = np.random.default_rng(5)
+    n_theta, width, n = 360, 60, 701
+    ids, rows, cols = [], [], []
+    for c in range(1, n):
+        c0 = int(rng.integers(0, width - 3))
+        k = np.arange(c0, min(width, c0 + int(rng.integers(1, 12))))
+        r = (rng.integers(0, n_theta) + np.cumsum(rng.integers(-1, 2, len(k)))) % n_theta
+        ids.append(np.full(len(k), c)), rows.append(r), cols.append(k)
+    ids, rows, cols = (np.concatenate(v) for v in (ids, rows, cols))
+    cmin = np.full(n, width, np.int64)
+    cmax = np.full(n, -1, np.int64)
+    np.minimum.at(cmin, ids, cols)
+    np.maximum.at(cmax, ids, cols)
+    ends = {c: (np.mean(rows[(ids == c) & (cols == cmin[c])]),
+                np.mean(rows[(ids == c) & (cols == cmax[c])])) for c in range(1, n)}
+    expected = []
+    for a in range(1, n):
+        for b in range(1, n):
+            d = abs((ends[b][0] - ends[a][1] + n_theta / 2) % n_theta - n_theta / 2)
+            if 0 < cmin[b] - cmax[a] <= 6.0 and d <= 4.0:
+                expected.append((a, b))
+    assert len(expected) > 100
+    assert _lined_up(ids, rows, cols, cmin, cmax, n_theta, 6.0, 4.0) == expected
 
 def _lines(polarity_sign: int):
     img = np.full((200, 260), 0.6, np.float32)

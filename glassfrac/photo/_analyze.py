@@ -98,9 +98,21 @@ STABLE_SUPPORT = 0.6
 # were counted within max(1, 15 %) before and 23 after (22 with the centre given); of 72
 # crack-free scene crops, 4 were taken for stars before and after (10 taking every second
 # answer that was found); on 100 dev photos per level (seeds 962000-962099) no answer changed.
+# The first look tells which photos the second can serve (session 30). On 24 wide stars (12
+# radials drawn 6-16 px wide, seeds 964403-964426) 0.86-0.97 of the first look's crack pieces
+# pointed at its centre (found or turned down; as many at the true centre given), about as
+# many as at the second look's (0.85-0.96). Of the 457 photos that took the second look in
+# vain (dev 964000-964119: 54 hard, 74 extreme, 3 medium; 326 of 400 crack-free scene crops,
+# i = 936-1335), 6 crops reached WIDE_FIRST_SUPPORT: three whose crack map is one line
+# (support 1.0, turned down as a single crack) and three at 0.62-0.66; the dev photos were at
+# 0.51 at most (also with the true centre given). Below it the second look is skipped: there
+# it had kept nothing, and taken 15-24 % of those photos' time. The answers of 1180 analyses
+# are the same (dev photos of every level, the crops and wide stars above, 9 renders at 2 and
+# 12 MP; the hard, extreme and wide ones also with the true centre given).
 WIDE_PX = 5.0
 WIDE_TARGET = 3.0
 WIDE_SUPPORT = 0.75
+WIDE_FIRST_SUPPORT = 0.6
 MIN_WIDE_SIDE = 160
 # Faint cracks on a quiet background: the crack map's threshold floor (HIGH_FLOOR, a Weber
 # contrast of 4 %) is there for JPEG blocks and the soft edges of clean scenes, and the
@@ -262,7 +274,8 @@ def _looks(image: np.ndarray, max_side: int | None, center, kw: dict) -> Measure
     for it; ``kw`` holds the rest of _analyze's arguments."""
     m = _analyze(image, max_side=max_side, **kw)
     width = (m.crack_width_px or 0.0) * (m.working_scale or 0.0)  # [working px]
-    if max_side is None and m.fragments is None and width > WIDE_PX:
+    if (max_side is None and m.fragments is None and width > WIDE_PX
+            and _first_support(m, center) >= WIDE_FIRST_SUPPORT):
         side = int(max(m.image_size) * m.working_scale * WIDE_TARGET / width)
         if side >= MIN_WIDE_SIDE:
             again = _analyze(image, max_side=side, **kw)
@@ -316,14 +329,24 @@ def _quiet(m: Measurement) -> bool:
     return float(np.percentile(cm.ridge[::2, ::2], 90)) <= FAINT_QUIET * FAINT_FLOOR
 
 
-def _radial_support(m: Measurement) -> float:
-    """The share of the crack pieces of ``m``'s crack map that point at its centre (rings,
-    which may also support a found centre, left out)."""
+def _radial_support(m: Measurement, xy=None) -> float:
+    """The share of the crack pieces of ``m``'s crack map that point at its centre, or at
+    ``xy`` [photo px] (rings, which may also support a found centre, left out)."""
     from ._center import support_at
 
     s = m.working_scale
-    return support_at(m._crack_map.skeleton, m._crack_map.ux, m._crack_map.uy,
-                      (m.center_xy[0] * s, m.center_xy[1] * s))
+    x, y = m.center_xy if xy is None else xy
+    return support_at(m._crack_map.skeleton, m._crack_map.ux, m._crack_map.uy, (x * s, y * s))
+
+
+def _first_support(m: Measurement, center) -> float:
+    """What :func:`_support` measures, for a first look that may have been turned down: at
+    its centre, found or ``center`` given, or the one it tried (1 where it has none, which
+    turns down no second look; see WIDE_FIRST_SUPPORT)."""
+    if center is not None:
+        return 1.0 if m._crack_map is None else _radial_support(m, center)
+    support = m.center_support if m.tried is None else m.tried["center_support"]
+    return 1.0 if support is None else support
 
 
 def _support(m: Measurement, center) -> float:

@@ -832,24 +832,11 @@ def _tracks(band: np.ndarray, min_extent: float, link_gap: float = 0.0, link_row
         # the circle and hides the radial's) is one track: pieces that line up, one ending
         # where the next begins, are joined.
         rows_all = np.broadcast_to(np.arange(n_theta)[:, None], lab.shape)[on]
-        cols_on = cols[on]
-        pieces = [c for c in range(1, n) if root[c] == c]
-        ends = {}
-        for c in pieces:
-            sel = ids == c
-            r_c, k_c = rows_all[sel], cols_on[sel]
-            ends[c] = (float(np.mean(r_c[k_c == cmin[c]])), float(np.mean(r_c[k_c == cmax[c]])))
-        max_gap = link_gap * width
-        for a in pieces:
-            for b in pieces:
-                gap_ab = cmin[b] - cmax[a]
-                if a == b or not (0 < gap_ab <= max_gap):
-                    continue
-                d = abs((ends[b][0] - ends[a][1] + n_theta / 2) % n_theta - n_theta / 2)
-                if d <= link_rows:
-                    ra, rb = find(a), find(b)
-                    if ra != rb:
-                        parent[ra] = rb
+        for a, b in _lined_up(ids, rows_all, cols[on], cmin, cmax, n_theta, link_gap * width,
+                              link_rows):
+            ra, rb = find(a), find(b)
+            if ra != rb:
+                parent[ra] = rb
         root = np.array([find(i) for i in range(n)])
         lab = root[labels]
         on = lab > 0
@@ -911,6 +898,30 @@ def _tracks(band: np.ndarray, min_extent: float, link_gap: float = 0.0, link_row
             t = int(shown[np.argmin(np.abs(c0 + shown - col))])
             angles.extend((2 * math.pi * np.asarray(crossings(c, c0 + t)[1]) / n_theta).tolist())
     return int(total[col]), np.asarray(angles, float), col, total
+
+
+def _lined_up(ids, rows, cols, cmin, cmax, n_theta: int, max_gap: float, link_rows: float):
+    """The pairs (a, b) of pieces of a polar band (see _tracks) that line up: b begins at
+    most ``max_gap`` columns after a ends (and after it), within ``link_rows`` rows (around
+    the seam) of where a ends. ``ids``, ``rows``, ``cols``: each band pixel's piece and place;
+    ``cmin``, ``cmax``: each piece's first and last column, by piece id. Where a piece begins
+    or ends is its mean row on that column. In the order of a loop over a, then b, computed a
+    block of a's at once (a busy scene's band holds a thousand pieces, a million pairs)."""
+    n = len(cmin)
+    pieces = np.unique(ids)
+    first, last = cols == cmin[ids], cols == cmax[ids]
+    begin = (np.bincount(ids[first], weights=rows[first], minlength=n)[pieces]
+             / np.bincount(ids[first], minlength=n)[pieces])
+    end = (np.bincount(ids[last], weights=rows[last], minlength=n)[pieces]
+           / np.bincount(ids[last], minlength=n)[pieces])
+    pairs = []
+    for i in range(0, len(pieces), 512):  # a's in blocks: memory stays at a few MB
+        a = slice(i, i + 512)
+        gap = cmin[pieces][None, :] - cmax[pieces[a]][:, None]  # a piece after itself: <= 0
+        d = np.abs((begin[None, :] - end[a, None] + n_theta / 2) % n_theta - n_theta / 2)
+        ia, ib = np.nonzero((gap > 0) & (gap <= max_gap) & (d <= link_rows))
+        pairs.extend(zip(pieces[i + ia].tolist(), pieces[ib].tolist()))
+    return pairs
 
 
 def _held_counts(totals: np.ndarray) -> list[int]:
