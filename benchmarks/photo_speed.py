@@ -4,8 +4,8 @@ The photos are rendered (medium level) from a hand-made star at 1200x1600 and 30
 the time covers the analysis of the decoded array (wall clock, and the CPU time of all the
 process' threads, which other load on the machine sways less), and separately decode +
 analysis of a JPEG file. Busy photos take longer (more crack pieces to join, second looks),
-so the same star is also rendered at 2 MP at the hard level over scikit-image scenes (seeds
-2-13), each photo timed ``--busy-runs`` times: their median, and the slowest photo's.
+so the same star is also rendered at 2 and 12 MP at the hard level over scikit-image scenes
+(seeds 2-13), each photo timed ``--busy-runs`` times: their median, and the slowest photo's.
 Writes benchmarks/results/photo_speed.json.
 
     .venv/bin/python benchmarks/photo_speed.py [--runs 5] [--busy-runs 3]
@@ -58,26 +58,27 @@ def main():
         print(f"{name}: analyze(array) {res['array_s_median']:.3f} s (CPU time, all threads: "
               f"{res['array_cpu_s_median']:.3f} s), analyze(jpeg file) "
               f"{res['file_s_median']:.3f} s (target {targets[name]} s)")
-    per_photo, cpu = [], []
-    for seed in range(2, 14):
-        img, _ = render_photo(pat, seed=seed, level="hard", size=(1200, 1600),
-                              overrides={"background": ("scene",)})
-        analyze(img)  # warm-up
-        arr, cp = [], []
-        for _ in range(args.busy_runs):
-            t, c = time.perf_counter(), time.process_time()
-            analyze(img)
-            arr.append(time.perf_counter() - t)
-            cp.append(time.process_time() - c)
-        per_photo.append(float(np.median(arr)))
-        cpu.append(float(np.median(cp)))
-    res = {"array_s_median": float(np.median(per_photo)), "array_s_slowest": max(per_photo),
-           "array_cpu_s_median": float(np.median(cpu)), "array_s_per_photo": per_photo,
-           "target_s": targets["2MP"], "photos": "hard level, scene backgrounds, seeds 2-13"}
-    out["results"]["2MP_busy"] = res
-    print(f"2MP busy (12 photos): analyze(array) median {res['array_s_median']:.3f} s, slowest "
-          f"{res['array_s_slowest']:.3f} s (CPU time, all threads: {res['array_cpu_s_median']:.3f} "
-          f"s; target {targets['2MP']} s)")
+    for name, size in (("2MP", (1200, 1600)), ("12MP", (3000, 4000))):
+        per_photo, cpu = [], []
+        for seed in range(2, 14):
+            img, _ = render_photo(pat, seed=seed, level="hard", size=size,
+                                  overrides={"background": ("scene",)})
+            analyze(img)  # warm-up
+            arr, cp = [], []
+            for _ in range(args.busy_runs):
+                t, c = time.perf_counter(), time.process_time()
+                analyze(img)
+                arr.append(time.perf_counter() - t)
+                cp.append(time.process_time() - c)
+            per_photo.append(float(np.median(arr)))
+            cpu.append(float(np.median(cp)))
+        res = {"array_s_median": float(np.median(per_photo)), "array_s_slowest": max(per_photo),
+               "array_cpu_s_median": float(np.median(cpu)), "array_s_per_photo": per_photo,
+               "target_s": targets[name], "photos": "hard level, scene backgrounds, seeds 2-13"}
+        out["results"][f"{name}_busy"] = res
+        print(f"{name} busy (12 photos): analyze(array) median {res['array_s_median']:.3f} s, "
+              f"slowest {res['array_s_slowest']:.3f} s (CPU time, all threads: "
+              f"{res['array_cpu_s_median']:.3f} s; target {targets[name]} s)")
     p = Path(__file__).parent / "results" / "photo_speed.json"
     p.write_text(json.dumps(out, indent=1))
     print(f"wrote {p}")

@@ -64,6 +64,10 @@ RING_WEIGHT = 0.5
 # put the centre within 10 px on 13 hard photos against 64 with every crest (extreme 1
 # against 29, medium 111 against 120), and the count within max(1, 15 %) on 10 against 46:
 # a faint crack's crests seldom line up into a segment, so most of its votes go.
+# Nor a coarse grid twice as fine (diag / 80, session 30; the same 120 dev photos a level):
+# centres within 10 px hard 64 -> 63, medium 120 -> 117, extreme 29 -> 27; counts within
+# max(1, 15 %) hard 46 -> 47 and extreme 11 -> 15 (of both, 11 gained and 6 lost: churn,
+# not better centres); crack-free crops taken for stars 10 -> 12 of 400 (i = 936-1335).
 POLISH = 160.0
 POLISH_SUPPORT = 0.5
 # The centre's stability: the share of HALVES random halves of the crack pieces (connected
