@@ -83,7 +83,10 @@ MIN_PROMINENCE = 2.5
 # third test told them apart: the ridge summed along the best paths through the counting
 # annulus (_count._path_count's excess over its null) at the centre against 8 points 3 or 6 %
 # of the diagonal away was 1.07-2.06 times as high (10th-90th percentile, 6 %) on those
-# photos, 0.95-2.77 on the crops.
+# photos, 0.95-2.77 on the crops. Nor does a crushed zone (session 30, dev 964000-964119,
+# crops i = 936-1335): the mean ridge within 2.5 % of the diagonal of the centre over that
+# of the ring 5-10 % out was 0.54-1.32 (10th-90th percentile) at the 17 hard and extreme
+# centres within 10 px that were turned down, 0.72-2.46 at the crops' (1.5 and 4 % alike).
 MIN_STABLE_HALVES = 17
 MIN_STABLE_HALVES_PROMINENT = 13
 MIN_PROMINENCE_STABLE = 1.8
