@@ -189,6 +189,54 @@ def test_an_impact_is_found_again_by_halves_of_its_cracks():
     assert m.found and m.n_radial == truth["n_radial"] == 4
 
 
+def _two_stars(seed, n_a, n_b):
+    """Two impacts on a 640 x 480 photo, at A (210, 250) with ``n_a`` long cracks and at B
+    (450, 210) with ``n_b`` that stop short of A's (as a later impact's do at an earlier
+    one's cracks)."""
+    rng = np.random.default_rng(seed)
+    img = np.full((480, 640), 175, np.uint8)
+    for c, n, reach in (((210.0, 250.0), n_a, 420), ((450.0, 210.0), n_b, 190)):
+        angles = np.linspace(0, 2 * np.pi, n, endpoint=False) + rng.uniform(0, 1)
+        _wiggly_star(img, np.array(c), angles, np.linspace(6, reach, 200), rng, 80)
+    return np.clip(img + rng.normal(0, 3, img.shape), 0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize("seed, n_a, n_b", [(2, 12, 12), (3, 11, 9)])
+def test_two_impacts_are_counted_one_and_the_other_reported(seed, n_a, n_b):
+    # Half of the crack pieces point at each impact, so random halves of them find one or the
+    # other and the best centre of all fails the halves test: each is found again among the
+    # pieces that do not point at the other, the count is of one and the other is reported.
+    import glassfrac.photo._analyze as analyze_mod
+
+    img = _two_stars(seed, n_a, n_b)
+    a, b = (210, 250), (450, 210)
+    m = analyze(img, keep_debug=True)
+    assert m.found, m.reason
+    (other,) = m.other_impacts_xy
+    mine, theirs = (a, b) if np.hypot(*np.subtract(m.center_xy, a)) < 5 else (b, a)
+    assert np.hypot(*np.subtract(m.center_xy, mine)) < 5
+    assert np.hypot(*np.subtract(other, theirs)) < 8
+    assert m.n_radial == (n_a if mine == a else n_b)
+    assert any(w.startswith("a second impact at") and f"--center {other[0]:.0f},{other[1]:.0f}" in w
+               for w in m.warnings)
+    assert m.to_dict()["other_impacts_xy"] == [[round(other[0], 2), round(other[1], 2)]]
+    # The overlay marks the other impact (white) at its place.
+    from glassfrac.photo._overlay import render_overlay
+
+    pic = render_overlay(m)
+    x, y = (int(round(v * m.working_scale)) for v in other)
+    assert (pic[y - 12:y + 13, x - 12:x + 13] == 255).all(-1).sum() > 20
+    # With the centre given, no other impact is looked for.
+    assert analyze(img, center=theirs).other_impacts_xy == []
+    # The first impact alone: no other.
+    alone = analyze(_two_stars(seed, n_a, 0))
+    assert alone.found and alone.n_radial == n_a and alone.other_impacts_xy == []
+    # Without the search for a second impact, the crack pieces point at no one place.
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(analyze_mod, "_second_impact", lambda cm, c: (None, c))
+        assert "point at no one place" in analyze(img).reason
+
+
 def test_the_halves_are_decided_early_as_refining_each_in_full_would():
     # _stable_share stops refining a half once the rounds left cannot bring it within the
     # radius or take it out of it, and scores halves at one point together; its share must be

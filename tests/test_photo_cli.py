@@ -30,6 +30,7 @@ def test_json_and_overlay(tmp_path, photo):
     assert rec["file"] == str(path) and rec["found"] is True
     assert abs(rec["n_radial"] - truth["n_radial"]) <= 1
     assert all(len(pair) == 2 for pair in rec["crossings"])
+    assert rec["other_impacts_xy"] == []  # one impact
     assert (tmp_path / "ov" / "star_overlay.png").is_file()
 
 

@@ -23,6 +23,19 @@ def test_reproducible_and_levels_differ():
     assert ta["n_radial_pattern"] == 7 and ta["n_radial"] >= 7
 
 
+def test_truth_places_every_impact():
+    # The photographed impact is the centre; another lies where the scale puts it (no
+    # perspective tilt at the easy level; y down in the photo, up on the pane).
+    import dataclasses
+
+    pat = handmade_star(0, n_radial=7, n_rings=0)
+    pat = dataclasses.replace(pat, impacts=np.array([pat.impacts[0], pat.impacts[0] + [0.2, 0.1]]))
+    _, t = render_photo(pat, seed=5, level="easy", size=(240, 320))
+    first, second = t["impacts_xy"]
+    np.testing.assert_allclose(first, t["center_xy"])
+    np.testing.assert_allclose(np.subtract(second, first), [0.2 * t["px_per_m"], -0.1 * t["px_per_m"]])
+
+
 def test_truth_crossings_at_any_radius():
     pat = handmade_star(3, n_radial=6, n_rings=0, branch_prob=0.0)
     _, t = render_photo(pat, seed=2, level="easy", size=(240, 320))

@@ -5,7 +5,8 @@ The steps of the data flow in order: gray at a working resolution, crack map, im
 is reported in the photo's own pixels. A photo whose cracks come out wide at the working
 resolution (a close-up) is analysed again at a lower one (see WIDE_PX), and a quiet photo in
 which no star was found is analysed again with a lower crack threshold (see FAINT_FLOOR). A
-photo without a crack star gets ``found=False`` and a reason, never a made-up count.
+second impact's star is reported beside the one counted (see SECOND_PROMINENCE). A photo
+without a crack star gets ``found=False`` and a reason, never a made-up count.
 """
 
 from __future__ import annotations
@@ -91,6 +92,30 @@ MIN_STABLE_HALVES = 17
 MIN_STABLE_HALVES_PROMINENT = 13
 MIN_PROMINENCE_STABLE = 1.8
 STABLE_SUPPORT = 0.6
+# The least share of the crack pieces that must point at (or circle) a found centre.
+MIN_SUPPORT = 0.22
+# Two impacts in one photo (two stones on a windscreen). The later impact's cracks stop at the
+# earlier one's, so its star is the smaller; where the two are alike, random halves of the
+# crack pieces find one centre or the other, and the best centre of all fails the halves test
+# (_stands) although both stars are plain. A second impact is looked for among the crack
+# pixels that do not point at the first (_center.find_center's ``exclude``, SECOND_POINTS line
+# elements); where the first failed the halves test, it is found again among those that do not
+# point at the second. Each must stand on its own pixels: MIN_SUPPORT, the stricter halves bar
+# MIN_STABLE_HALVES and SECOND_PROMINENCE, above a first centre's MIN_PROMINENCE (the best of
+# what is left once the best is taken out is always somewhere). The count is of the first; the
+# second is reported (``other_impacts_xy``) with a warning. Session 31, dev seeds: of 40
+# two-impact patterns (964439-964478) the second impact was reported on 22 easy and 13 medium
+# photos (on most of the others its centre was found but stood out less: 9-23 halves,
+# prominence 2.1-3.6); of 12 more easy photos and 6 medium ones (964427-964438), one of each
+# "pointed at no one place" before this and is counted now. On one-impact photos no answer changed (360
+# dev photos of seeds 964000-964119, the 120 easy ones, 400 crack-free crops): there the best
+# centre away from the impact reached 13-14 halves with a prominence of 3.5-4.3 (3 medium
+# photos and a crop: ring and branch junctions), or 17-22 halves with 2.6-3.0. The search
+# scores SECOND_POINTS line elements and skips the halves where the grid alone is under the
+# bar: 21-30 ms on the busy 2 MP photos of benchmarks/photo_speed.py (32-52 ms scoring them).
+# Held out: benchmarks/photo_two_impacts.py.
+SECOND_PROMINENCE = 3.5
+SECOND_POINTS = 1200
 # Wide cracks: the ridge filters' fine scales (up to 1.8 px) see a crack wider than about
 # WIDE_PX working px as two edges, and the count falls apart. Such a photo (a close-up) is
 # analysed again at the resolution that makes its cracks WIDE_TARGET px wide, and that answer
@@ -164,7 +189,9 @@ class Measurement:
     point that is no impact would be a made-up one). Where the analysis got as far as a centre
     (found or given) and turned it down, ``tried`` says where: its ``center_xy``,
     ``center_support``, ``crushed_zone_radius_px`` and ``count_radius_px`` (the overlay's
-    magenta cross); otherwise ``tried`` is None.
+    magenta cross); otherwise ``tried`` is None. ``other_impacts_xy`` lists the centres of
+    other impact stars in the photo (see SECOND_PROMINENCE), whose cracks the count is not
+    of; it is empty with the centre given.
     """
 
     file: str | None
@@ -189,6 +216,7 @@ class Measurement:
     dicing: dict[str, Any] | None = None
     seconds: float | None = None
     tried: dict[str, Any] | None = None
+    other_impacts_xy: list[tuple[float, float]] = dataclasses.field(default_factory=list)
     debug: Any = dataclasses.field(default=None, repr=False, compare=False)
     # The working-resolution crack map while analyze decides on a second resolution.
     _crack_map: Any = dataclasses.field(default=None, repr=False, compare=False)
@@ -226,6 +254,7 @@ class Measurement:
             "crushed_zone_radius_px": None if t["crushed_zone_radius_px"] is None else round(t["crushed_zone_radius_px"], 1),
             "count_radius_px": None if t["count_radius_px"] is None else round(t["count_radius_px"], 1),
         }
+        out["other_impacts_xy"] = [[round(float(v), 2) for v in xy] for xy in self.other_impacts_xy]
         out["seconds"] = None if self.seconds is None else round(self.seconds, 3)
         return out
 
@@ -308,6 +337,39 @@ def _stands(c) -> bool:
         return True
     return c.prominence >= MIN_PROMINENCE and (k >= MIN_STABLE_HALVES_PROMINENT
                                                or c.support >= STABLE_SUPPORT)
+
+
+def _second_impact(cm, c):
+    """``(second, first)``: another impact's centre in the crack map ``cm`` besides the best
+    one ``c`` (_center.Center; None where there is none) and the first impact's centre (``c``
+    itself, or found again without the second's crack pieces where ``c`` failed the halves
+    test because half of them point at the second; see SECOND_PROMINENCE)."""
+    from ._center import EXCLUDE_NEAR, find_center, support_at
+
+    if not (_stands(c) or c.prominence >= MIN_PROMINENCE):
+        return None, c
+    apart = EXCLUDE_NEAR * math.hypot(*cm.shape)
+    h, w = cm.shape
+
+    def alone(k, other) -> bool:
+        return (k is not None and k.support >= MIN_SUPPORT and k.prominence >= SECOND_PROMINENCE
+                and round(k.stability * HALVES) >= MIN_STABLE_HALVES
+                and 0 <= k.xy[0] < w and 0 <= k.xy[1] < h
+                and math.dist(k.xy, other.xy) >= apart)
+
+    second = find_center(cm.crests, cm.ux, cm.uy, support_from=cm.skeleton, exclude=[c.xy],
+                         max_points=SECOND_POINTS, min_prominence=SECOND_PROMINENCE)
+    if not alone(second, c):
+        return None, c
+    if _stands(c):
+        # Its support among the pieces that do not point at the second.
+        support = support_at(cm.skeleton, cm.ux, cm.uy, c.xy, exclude=[second.xy])
+        return second, dataclasses.replace(c, support=support)
+    first = find_center(cm.crests, cm.ux, cm.uy, support_from=cm.skeleton, exclude=[second.xy],
+                        min_prominence=SECOND_PROMINENCE)
+    if not alone(first, second):
+        return None, c
+    return second, first
 
 
 def _given_faint_star(m: Measurement) -> bool:
@@ -405,11 +467,13 @@ def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug
         from ._tempered import fragment_stats
 
         m.fragments, m.dicing = fragment_stats(cm, pixel_scale=pixel_scale, center=center)
+    second = None  # another impact's centre (see SECOND_PROMINENCE)
     if center is None:
         c = find_center(cm.crests, cm.ux, cm.uy, support_from=cm.skeleton)
         if c is None:
             m.reason = "no straight crack pieces to locate an impact: not a star crack pattern"
             return _done(m, t0)
+        second, c = _second_impact(cm, c)
         m.center_support = c.support
         wc = c.xy
         if not (0 <= wc[0] < cm.shape[1] and 0 <= wc[1] < cm.shape[0]):
@@ -444,7 +508,7 @@ def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug
         # break with few radials and many rings, as in PMMA). Without rings, a round object
         # of the scene would.
         m.center_support = max(m.center_support, c.ring_support)
-    if center is None and m.center_support is not None and m.center_support < 0.22:
+    if center is None and m.center_support is not None and m.center_support < MIN_SUPPORT:
         m.reason = (
             f"the crack pieces do not converge on one point (only {100 * m.center_support:.0f}% "
             "point at or circle the best centre): no star pattern found; give --center to count "
@@ -495,6 +559,14 @@ def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug
         )
         return _done(m, t0)
     m.found = True
+    if second is not None:
+        ox, oy = second.xy[0] / scale, second.xy[1] / scale
+        m.other_impacts_xy = [(ox, oy)]
+        m.warnings.append(
+            f"a second impact at ({ox:.0f}, {oy:.0f}) px: its cracks point at it, not at this "
+            f"centre; the count is of this one (give --center {ox:.0f},{oy:.0f} to count the "
+            "other)"
+        )
     m.warnings += count_warnings
     m.n_radial = counts.n_radial
     m.n_radial_interval = counts.interval
@@ -615,5 +687,6 @@ def _done(m: Measurement, t0: float) -> Measurement:
         m.center_xy = m.center_support = None
         m.crushed_zone_radius_px = m.count_radius_px = None
         m.crossings = []
+        m.other_impacts_xy = []
     m.seconds = time.perf_counter() - t0
     return m

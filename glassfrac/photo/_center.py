@@ -86,6 +86,9 @@ POLISH_SUPPORT = 0.5
 # process).
 HALVES = 24
 STABLE_WITHIN = 0.015
+# Another impact is looked for (find_center's ``exclude``) at least this share of the
+# diagonal away from the one found.
+EXCLUDE_NEAR = 0.06
 
 
 @dataclasses.dataclass(frozen=True)
@@ -121,6 +124,25 @@ def segments(skeleton: np.ndarray) -> np.ndarray:
     return lines.reshape(-1, 4).astype(np.float64)
 
 
+def _without(pixels: np.ndarray, ux, uy, exclude) -> np.ndarray:
+    """``pixels`` less those that point at one of the points ``exclude`` (x, y) [px] (within
+    18 deg, as :func:`_supports` counts them, and farther than 2 % of the diagonal): the
+    cracks of another impact."""
+    if not exclude:
+        return pixels
+    ys, xs = np.nonzero(pixels)
+    r_min = 0.02 * math.hypot(*pixels.shape)
+    drop = np.zeros(len(xs), bool)
+    for ex, ey in exclude:
+        vx, vy = xs - np.float32(ex), ys - np.float32(ey)
+        d = np.sqrt(vx * vx + vy * vy) + np.float32(1e-6)
+        cos = np.abs(vx * ux[ys, xs] + vy * uy[ys, xs]) / d
+        drop |= (cos > 0.95) & (d > r_min)
+    out = pixels.copy()
+    out[ys[drop], xs[drop]] = False
+    return out
+
+
 def _elements(pixels: np.ndarray, ux, uy, max_points: int):
     """Up to about ``max_points`` of the True pixels of ``pixels`` (evenly strided) and their
     line directions: (x, y, ux, uy) float32 arrays, or None with fewer than 30 pixels."""
@@ -141,6 +163,8 @@ def find_center(
     max_points: int = 2500,
     support_from: np.ndarray | None = None,
     halves: int = HALVES,
+    exclude=(),
+    min_prominence: float = 0.0,
 ) -> Center | None:
     """The point the crack line elements converge on, or None without enough crack pixels.
 
@@ -156,7 +180,12 @@ def find_center(
     ``halves`` random halves of the connected pieces of ``skeleton`` is scored on the same
     grid and refined on its own, and the share of them whose centre comes within
     STABLE_WITHIN of the diagonal of the centre of all (before the polish below) is reported.
+    The pixels that point at the points ``exclude`` (x, y) [px] take no part, neither in the
+    votes, the pieces nor the support (another impact's cracks, see :func:`_without`). None
+    too where the best cell stands out of the grid by less than ``min_prominence``.
     """
+    # Without another impact's pixels its cracks no longer join this one's into one piece.
+    skeleton = _without(skeleton, ux, uy, exclude)
     el = _elements(skeleton, ux, uy, max_points)
     if el is None:
         return None
@@ -224,14 +253,30 @@ def find_center(
     gx = np.arange(step / 2, w, step)
     gy = np.arange(step / 2, h, step)
     cands = np.stack(np.meshgrid(gx, gy), -1).reshape(-1, 2).astype(np.float32)
+    # Around an excluded impact the pixels it leaves (its crushed zone, its curved cracks)
+    # still converge: another impact is looked for away from it.
+    near = np.zeros(len(cands), bool)
+    for ex in exclude:
+        near |= np.hypot(cands[:, 0] - ex[0], cands[:, 1] - ex[1]) < EXCLUDE_NEAR * diag
+    if near.all():
+        return None
+
+    def prominence_of(grid) -> float:
+        """How far the best cell stands out of the others: an impact is a sharp peak, the
+        best point of a scene's edges a mild one."""
+        med = float(np.median(grid[~near]))
+        mad = float(np.median(np.abs(grid[~near] - med))) + 1e-9
+        return (float(grid[~near].max()) - med) / mad
+
     with one_blas_thread():
+        # Below ``min_prominence`` the halves are not worth scoring: the grid alone first.
+        if min_prominence > 0 and prominence_of(score(cands, True, el)) < min_prominence:
+            return None
         grid, half_grid = score(cands, True, el, masks)
+    grid = np.where(near, -np.inf, grid)
+    half_grid = np.where(near[:, None], -np.inf, half_grid)
     best = cands[int(np.argmax(grid))]
-    # How far the best cell stands out of the others: an impact is a sharp peak, the best
-    # point of a scene's edges a mild one.
-    med = float(np.median(grid))
-    mad = float(np.median(np.abs(grid - med))) + 1e-9
-    prominence = (float(grid.max()) - med) / mad
+    prominence = prominence_of(grid)
     first = step
     best, step = refine(best, step, 3, el)
     # Each half of the crack pieces on its own: an impact's cracks all point at it, so any
@@ -242,7 +287,7 @@ def find_center(
         lambda c, m: score_chunk(c, False, el, m)[1],
     )
     if support_from is not None:
-        el = _elements(support_from, ux, uy, max_points)
+        el = _elements(_without(support_from, ux, uy, exclude), ux, uy, max_points)
         if el is None:
             return Center((float(best[0]), float(best[1])), 0.0, 0, float(step), 0.0, prominence,
                           stability)
@@ -347,10 +392,11 @@ def _supports(el, xy, r_min: float) -> tuple[float, float, int]:
 
 
 def support_at(skeleton: np.ndarray, ux: np.ndarray, uy: np.ndarray, xy,
-               max_points: int = 2500) -> float:
+               max_points: int = 2500, exclude=()) -> float:
     """The share of the pixels of ``skeleton`` that point at ``xy`` (x, y) [px] within 18 deg
-    (as :attr:`Center.support`; 0 with fewer than 30 pixels)."""
-    el = _elements(skeleton, ux, uy, max_points)
+    (as :attr:`Center.support`; 0 with fewer than 30 pixels), of those that do not point at
+    the points ``exclude`` (see :func:`_without`)."""
+    el = _elements(_without(skeleton, ux, uy, exclude), ux, uy, max_points)
     if el is None:
         return 0.0
     return _supports(el, xy, 0.02 * math.hypot(*skeleton.shape))[0]

@@ -2,10 +2,11 @@
 
 Drawn on the dimmed working image: crack pixels coloured by what they counted as (green
 radial, blue ring, gray other), the centre (red cross), the crushed zone (orange circle), the
-counting circles (yellow) with a red dot at each crossing counted, the rings found (cyan), and
-a caption with the count, its interval and the warnings. Without a star, the caption gives the
-reason, and only the centre that was tried is drawn (a magenta cross), the crack pixels
-coloured by how they lie around it.
+counting circles (yellow) with a red dot at each crossing counted, the rings found (cyan),
+another impact in the photo (a white diagonal cross: not the one counted), and a caption with
+the count, its interval and the warnings. Without a star, the caption gives the reason, and
+only the centre that was tried is drawn (a magenta cross), the crack pixels coloured by how
+they lie around it.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from .._errors import GlassfracError
 __all__ = ["render_overlay", "write_overlay"]
 
 TRIED = (255, 0, 255)  # the cross of a centre that was tried, in a photo turned down
+OTHER = (255, 255, 255)  # the diagonal cross of another impact, whose cracks were not counted
 
 
 def render_overlay(measurement) -> np.ndarray:
@@ -62,6 +64,12 @@ def render_overlay(measurement) -> np.ndarray:
         colour = (255, 0, 0) if m.found else TRIED
         cv2.line(img, (c[0] - arm, c[1]), (c[0] + arm, c[1]), colour, 2, cv2.LINE_AA)
         cv2.line(img, (c[0], c[1] - arm), (c[0], c[1] + arm), colour, 2, cv2.LINE_AA)
+        scale = m.working_scale or 1.0
+        for ox, oy in m.other_impacts_xy:
+            # Another impact, not counted: a diagonal cross.
+            o = (int(round(ox * scale)), int(round(oy * scale)))
+            cv2.line(img, (o[0] - arm, o[1] - arm), (o[0] + arm, o[1] + arm), OTHER, 2, cv2.LINE_AA)
+            cv2.line(img, (o[0] - arm, o[1] + arm), (o[0] + arm, o[1] - arm), OTHER, 2, cv2.LINE_AA)
     if m.found:
         lines = [
             f"radials: {m.n_radial} (range {m.n_radial_interval[0]}-{m.n_radial_interval[1]})"

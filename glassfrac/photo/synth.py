@@ -174,6 +174,7 @@ def render_photo(
     (rows, cols) [px]; ``impact`` the index of the impact to centre the view on; ``overrides``
     replaces entries of the level's settings. Returns ``(image, truth)``: ``image`` uint8
     (rows, cols, 3) RGB, ``truth`` a dict with ``center_xy`` [px, x right, y down],
+    ``impacts_xy`` (every impact of the pattern, that one at index ``impact``),
     ``n_radial`` (crack crossings of the circle of radius ``count_radius_px`` just outside the
     crushed zone), ``n_radial_pattern`` (radial cracks of that impact in the pattern),
     ``n_rings``, ``ring_radii_px``, ``crushed_zone_radius_px``, ``crossing_visibility`` (of
@@ -384,6 +385,7 @@ def render_photo(
     rings = _ring_truth(pattern, impact, to_px, center, r_crush, (h, w))
     truth = {
         "center_xy": [float(center[0]), float(center[1])],
+        "impacts_xy": to_px(np.asarray(pattern.impacts, np.float64)).tolist(),
         "n_radial": int(n_cross),
         "n_radial_pattern": sum(1 for c in own if c.kind == "radial"),
         "count_radius_px": float(r_count),
