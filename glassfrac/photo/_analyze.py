@@ -95,25 +95,25 @@ STABLE_SUPPORT = 0.6
 # The least share of the crack pieces that must point at (or circle) a found centre.
 MIN_SUPPORT = 0.22
 # Two impacts in one photo (two stones on a windscreen). The later impact's cracks stop at the
-# earlier one's, so its star is the smaller; where the two are alike, random halves of the
-# crack pieces find one centre or the other, and the best centre of all fails the halves test
-# (_stands) although both stars are plain. A second impact is looked for among the crack
-# pixels that do not point at the first (_center.find_center's ``exclude``, SECOND_POINTS line
-# elements); where the first failed the halves test, it is found again among those that do not
-# point at the second. Each must stand on its own pixels: MIN_SUPPORT, the stricter halves bar
-# MIN_STABLE_HALVES and SECOND_PROMINENCE, above a first centre's MIN_PROMINENCE (the best of
-# what is left once the best is taken out is always somewhere). The count is of the first; the
-# second is reported (``other_impacts_xy``) with a warning. Session 31, dev seeds: of 40
-# two-impact patterns (964439-964478) the second impact was reported on 22 easy and 13 medium
-# photos (on most of the others its centre was found but stood out less: 9-23 halves,
-# prominence 2.1-3.6); of 12 more easy photos and 6 medium ones (964427-964438), one of each
-# "pointed at no one place" before this and is counted now. On one-impact photos no answer changed (360
-# dev photos of seeds 964000-964119, the 120 easy ones, 400 crack-free crops): there the best
-# centre away from the impact reached 13-14 halves with a prominence of 3.5-4.3 (3 medium
-# photos and a crop: ring and branch junctions), or 17-22 halves with 2.6-3.0. The search
-# scores SECOND_POINTS line elements and skips the halves where the grid alone is under the
-# bar: 21-30 ms on the busy 2 MP photos of benchmarks/photo_speed.py (32-52 ms scoring them).
-# Held out: benchmarks/photo_two_impacts.py.
+# earlier one's, so its star is the smaller; where the two are alike, random halves of the crack
+# pieces find one centre or the other, and the best centre of all fails the halves test (_stands)
+# although both stars are plain. A second impact is looked for among the crack pixels that do not
+# point at the first (_center.find_center's ``exclude``, SECOND_POINTS line elements); where the
+# first failed the halves test, it is found again among those that do not point at the second. Each
+# must stand on its own pixels: MIN_SUPPORT, the stricter halves bar MIN_STABLE_HALVES and
+# SECOND_PROMINENCE, above a first centre's MIN_PROMINENCE (the best of what is left once the best
+# is taken out is always somewhere). The count is of the first; the second is reported
+# (``other_impacts_xy``) with a warning. Session 31, dev seeds: of 40 two-impact patterns
+# (964439-964478) the second impact was reported on 22 easy and 13 medium photos (on 25 of the
+# other 45 its centre was found within 10 px but fell short of a bar: 4-23 halves, prominence
+# 2.1-5.2); of 12 more easy photos and 6 medium ones (964427-964438), one of each "pointed at no
+# one place" before this and is counted now. On one-impact photos no answer changed (360 dev photos
+# of seeds 964000-964119, the 120 easy ones, 400 crack-free crops): there the best centre away from
+# the impact reached 13-14 halves with a prominence of 3.5-4.3 (3 medium photos and a crop: ring
+# and branch junctions), or 17-22 halves with 2.6-3.0. The search scores SECOND_POINTS line
+# elements and skips the halves where the grid alone is under the bar: 21-30 ms on the busy 2 MP
+# photos of benchmarks/photo_speed.py (32-52 ms scoring them). Held out:
+# benchmarks/photo_two_impacts.py.
 SECOND_PROMINENCE = 3.5
 SECOND_POINTS = 1200
 # Wide cracks: the ridge filters' fine scales (up to 1.8 px) see a crack wider than about
