@@ -68,6 +68,10 @@ RING_WEIGHT = 0.5
 # centres within 10 px hard 64 -> 63, medium 120 -> 117, extreme 29 -> 27; counts within
 # max(1, 15 %) hard 46 -> 47 and extreme 11 -> 15 (of both, 11 gained and 6 lost: churn,
 # not better centres); crack-free crops taken for stars 10 -> 12 of 400 (i = 936-1335).
+# Nor twice the line elements (max_points 5000, session 31): on those dev photos counts within
+# max(1, 15 %) hard 46 -> 51, extreme 11 -> 17, medium 112 -> 110, crops taken for stars
+# 10 -> 12 (12 changed); on held-out set A easy exact 0.9625 -> 0.95, hard within 0.4125 ->
+# 0.375, extreme 0.1125 -> 0.1375, false stars 2 -> 4 of 72, for twice the centre's cost.
 POLISH = 160.0
 POLISH_SUPPORT = 0.5
 # The centre's stability: the share of HALVES random halves of the crack pieces (connected
