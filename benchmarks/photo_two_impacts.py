@@ -1,16 +1,18 @@
-"""Photos with two impacts (two stones on one pane): what ``glassfrac.photo.analyze`` reports.
+"""Photos with two or three impacts (stones on one pane): what ``glassfrac.photo.analyze`` reports.
 
-Each pattern has two impacts 0.18-0.35 m apart (glassfrac.pattern.generate with two
-PatternParams, 6-19 radials each, the second one's cracks stopping at the first one's), and
-is rendered by glassfrac.photo.synth centred on the first, at the easy, medium and hard
-levels. Reported per level: the share of photos with a star found; the share counted at one
-of the two impacts (centre within 10 px); the share whose other impact, where it is in the
-photo, is reported in ``other_impacts_xy`` (within 15 px); and, where the first impact is the
-one counted, the share within max(1, 15 %) of its crossings (as benchmarks/photo_accuracy.py
-counts them). The same patterns with the first impact alone are analysed too, for the count
-without a second star. Writes benchmarks/results/photo_two_impacts.json.
+Each pattern has a first impact and one or two more, each 0.18-0.35 m from it
+(glassfrac.pattern.generate with several PatternParams, 6-19 radials each, a later impact's
+cracks stopping at an earlier one's), and is rendered by glassfrac.photo.synth centred on the
+first, at the easy, medium and hard levels. Reported per level: the share of photos with a
+star found; the share counted at one of the impacts (centre within 10 px); the share of the
+other impacts in the photo that are reported in ``other_impacts_xy`` (within 15 px), and the
+reported ones that are at no impact; and, where the first impact is the one counted, the
+share within max(1, 15 %) of its crossings (as benchmarks/photo_accuracy.py counts them). The
+same patterns with the first impact alone are analysed too, for the count without other
+stars. Without ``--impacts``, runs with two impacts and then with three, and writes
+benchmarks/results/photo_two_impacts.json and photo_three_impacts.json.
 
-    .venv/bin/python benchmarks/photo_two_impacts.py [--patterns 40] [--seed0 7950000]
+    .venv/bin/python benchmarks/photo_two_impacts.py [--impacts 2|3] [--patterns 40] [--seed0 N]
 """
 
 from __future__ import annotations
@@ -36,19 +38,30 @@ from glassfrac.photo.synth import render_photo, truth_crossings
 # 7900039 were run once on a first version of it and then looked into (which second impacts
 # it missed, and why), so they are dev seeds now; 7950000 on were first run on the rule as it
 # stands.
-SEED0 = 7_950_000
+# Three impacts (MAX_OTHER_IMPACTS, session 32): the loop that looks for more than one other
+# impact was tried on dev seeds 964479-964498 (three impacts, in random time order) and on the
+# two-impact dev patterns 964439-964478; 7960000 on were first run on it as it stands.
+SEED0 = {2: 7_950_000, 3: 7_960_000}
 LEVELS = ("easy", "medium", "hard")
 
 
-def two_impacts(seed: int) -> tuple[list[PatternParams], PatternParams]:
-    """The two impacts' controls for ``seed``, and the first one's alone."""
+def impacts(seed: int, n: int = 2) -> tuple[list[PatternParams], PatternParams]:
+    """The controls of ``n`` (2 or 3) impacts for ``seed`` in time order, and the first one's
+    alone. The third is 0.18-0.35 m from the first too, at least 90 degrees round from the
+    second."""
     rng = np.random.default_rng(seed)
     d, a = rng.uniform(0.18, 0.35), rng.uniform(0, 2 * np.pi)
-    first = PatternParams(n_radial=int(rng.integers(6, 20)), n_rings=int(rng.integers(0, 3)),
-                          ring_radius=0.08, impact=(0.0, 0.0))
-    second = PatternParams(n_radial=int(rng.integers(6, 20)), n_rings=int(rng.integers(0, 3)),
-                           ring_radius=0.08, impact=(float(d * np.cos(a)), float(d * np.sin(a))))
-    return [first, second], first
+
+    def one(at):
+        return PatternParams(n_radial=int(rng.integers(6, 20)), n_rings=int(rng.integers(0, 3)),
+                             ring_radius=0.08, impact=at)
+
+    first = one((0.0, 0.0))
+    both = [first, one((float(d * np.cos(a)), float(d * np.sin(a))))]
+    if n == 3:
+        d, a = rng.uniform(0.18, 0.35), a + rng.uniform(0.5 * np.pi, 1.5 * np.pi)
+        both.append(one((float(d * np.cos(a)), float(d * np.sin(a)))))
+    return both, first
 
 
 def within(n, truth) -> bool:
@@ -70,10 +83,14 @@ def record(m, truth) -> dict:
         rec["truth"] = t
         rec["within"] = within(m.n_radial, t)
     if len(impacts) > 1 and rec["counted_impact"] is not None:
-        other = impacts[1 - rec["counted_impact"]]
         h, w = truth["size"]
-        rec["other_in_photo"] = bool(0 <= other[0] < w and 0 <= other[1] < h)
-        rec["other_reported"] = any(math.dist(o, other) < 15 for o in m.other_impacts_xy)
+        others = [xy for i, xy in enumerate(impacts) if i != rec["counted_impact"]
+                  and 0 <= xy[0] < w and 0 <= xy[1] < h]
+        rec["others_in_photo"] = len(others)
+        rec["others_reported"] = sum(any(math.dist(o, xy) < 15 for o in m.other_impacts_xy)
+                                     for xy in others)
+    rec["reported_at_no_impact"] = sum(min(math.dist(o, xy) for xy in impacts) >= 15
+                                       for o in m.other_impacts_xy)
     return rec
 
 
@@ -84,58 +101,69 @@ def mean(flags) -> float | None:
 
 def main():
     ap = argparse.ArgumentParser()
+    ap.add_argument("--impacts", type=int, choices=(2, 3), default=None,
+                    help="impacts per pattern (default: a run with 2, then one with 3)")
     ap.add_argument("--patterns", type=int, default=40)
-    ap.add_argument("--seed0", type=int, default=SEED0)
+    ap.add_argument("--seed0", type=int, default=None, help="default: SEED0 of --impacts")
     args = ap.parse_args()
     jax.config.update("jax_enable_x64", True)
-    two = {lv: [] for lv in LEVELS}
+    for n in (2, 3) if args.impacts is None else (args.impacts,):
+        run(n, args.patterns, SEED0[n] if args.seed0 is None else args.seed0)
+
+
+def run(n_impacts: int, patterns: int, seed0: int):
+    several = {lv: [] for lv in LEVELS}
     alone = {lv: [] for lv in LEVELS}
     t0 = time.time()
-    for i in range(args.patterns):
-        seed = args.seed0 + i
-        both, first = two_impacts(seed)
-        pair = generate(both, key=jr.PRNGKey(seed))
+    for i in range(patterns):
+        seed = seed0 + i
+        every, first = impacts(seed, n_impacts)
+        pattern = generate(every, key=jr.PRNGKey(seed))
         single = generate(first, key=jr.PRNGKey(seed))
         for lv in LEVELS:
-            img, truth = render_photo(pair, seed=seed, level=lv)
-            two[lv].append({"seed": seed, **record(analyze(img), truth)})
+            img, truth = render_photo(pattern, seed=seed, level=lv)
+            several[lv].append({"seed": seed, **record(analyze(img), truth)})
             img, truth = render_photo(single, seed=seed, level=lv)
             alone[lv].append({"seed": seed, **record(analyze(img), truth)})
-        print(f"{i + 1}/{args.patterns} patterns, {time.time() - t0:.0f} s", flush=True)
+        print(f"{n_impacts} impacts: {i + 1}/{patterns} patterns, {time.time() - t0:.0f} s", flush=True)
     summary = {}
     for lv in LEVELS:
-        recs, solo = two[lv], alone[lv]
+        recs, solo = several[lv], alone[lv]
         counted = [r for r in recs if r["counted_impact"] is not None]
-        shown = [r for r in counted if r["other_in_photo"]]
+        shown = sum(r["others_in_photo"] for r in counted)
         first = [r for r in recs if r["counted_impact"] == 0]
         s = summary[lv] = {
             "photos": len(recs),
             "found": mean(r["found"] for r in recs),
             "counted_at_an_impact": len(counted) / len(recs),
             "counted_the_first": len(first) / len(recs),
-            "other_in_photo": len(shown),
-            "other_reported": mean(r["other_reported"] for r in shown),
+            "others_in_photo": shown,
+            "others_reported": sum(r["others_reported"] for r in counted) / shown if shown else None,
+            "reported_at_no_impact": sum(r["reported_at_no_impact"] for r in recs),
             "first_within_max_1_15pct": mean(r["within"] for r in first),
             "alone_found": mean(r["found"] for r in solo),
             "alone_within_max_1_15pct": mean(r.get("within", False) for r in solo),
-            "alone_second_reported": mean(bool(r["other_impacts_xy"]) for r in solo),
+            "alone_other_reported": mean(bool(r["other_impacts_xy"]) for r in solo),
         }
         fmt = lambda v: "-" if v is None else f"{v:.2f}"  # noqa: E731
-        print(f"{lv:7s} found {fmt(s['found'])}, counted at an impact "
-              f"{fmt(s['counted_at_an_impact'])} (the first {fmt(s['counted_the_first'])}), the "
-              f"other reported on {fmt(s['other_reported'])} of {s['other_in_photo']} with it in "
-              f"the photo, the first within max(1,15%) on {fmt(s['first_within_max_1_15pct'])} "
-              f"of {len(first)}; first alone: found {fmt(s['alone_found'])}, within "
-              f"{fmt(s['alone_within_max_1_15pct'])}, a second impact reported on "
-              f"{fmt(s['alone_second_reported'])}")
+        print(f"{n_impacts} impacts, {lv:7s} found {fmt(s['found'])}, counted at an impact "
+              f"{fmt(s['counted_at_an_impact'])} (the first {fmt(s['counted_the_first'])}), "
+              f"other impacts reported {fmt(s['others_reported'])} of {shown} in the photo "
+              f"({s['reported_at_no_impact']} at no impact), the first within max(1,15%) on "
+              f"{fmt(s['first_within_max_1_15pct'])} of {len(first)}; first alone: found "
+              f"{fmt(s['alone_found'])}, within {fmt(s['alone_within_max_1_15pct'])}, another "
+              f"impact reported on {fmt(s['alone_other_reported'])}")
+    name = {2: "photo_two_impacts", 3: "photo_three_impacts"}[n_impacts]
     out = {
-        "benchmark": "photo_two_impacts",
+        "benchmark": name,
         "machine": f"{platform.processor() or platform.machine()}, 2 cores shared, 24 GiB, noisy",
-        "seed0": args.seed0, "patterns": args.patterns, "seconds": round(time.time() - t0),
-        "summary": summary, "two_impacts": two, "first_alone": alone,
+        "impacts": n_impacts, "seed0": seed0, "patterns": patterns,
+        "seconds": round(time.time() - t0),
+        "summary": summary, "several_impacts": several, "first_alone": alone,
     }
-    name = "photo_two_impacts.json" if args.seed0 == SEED0 else f"photo_two_impacts-seed{args.seed0}.json"
-    path = Path(__file__).parent / "results" / name
+    if seed0 != SEED0[n_impacts]:
+        name += f"-seed{seed0}"
+    path = Path(__file__).parent / "results" / f"{name}.json"
     path.write_text(json.dumps(out, indent=1))
     print(f"wrote {path}")
 

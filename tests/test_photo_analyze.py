@@ -189,16 +189,21 @@ def test_an_impact_is_found_again_by_halves_of_its_cracks():
     assert m.found and m.n_radial == truth["n_radial"] == 4
 
 
-def _two_stars(seed, n_a, n_b):
-    """Two impacts on a 640 x 480 photo, at A (210, 250) with ``n_a`` long cracks and at B
-    (450, 210) with ``n_b`` that stop short of A's (as a later impact's do at an earlier
-    one's cracks)."""
+def _stars(seed, stars):
+    """Impacts on a 640 x 480 photo: ``stars`` lists ((x, y), cracks, reach [px]) (a later
+    impact's cracks stop short of an earlier one's)."""
     rng = np.random.default_rng(seed)
     img = np.full((480, 640), 175, np.uint8)
-    for c, n, reach in (((210.0, 250.0), n_a, 420), ((450.0, 210.0), n_b, 190)):
+    for c, n, reach in stars:
         angles = np.linspace(0, 2 * np.pi, n, endpoint=False) + rng.uniform(0, 1)
         _wiggly_star(img, np.array(c), angles, np.linspace(6, reach, 200), rng, 80)
     return np.clip(img + rng.normal(0, 3, img.shape), 0, 255).astype(np.uint8)
+
+
+def _two_stars(seed, n_a, n_b):
+    """Two impacts, at A (210, 250) with ``n_a`` long cracks and at B (450, 210) with ``n_b``
+    that stop short of A's."""
+    return _stars(seed, (((210.0, 250.0), n_a, 420), ((450.0, 210.0), n_b, 190)))
 
 
 @pytest.mark.parametrize("seed, n_a, n_b", [(2, 12, 12), (3, 11, 9)])
@@ -217,7 +222,7 @@ def test_two_impacts_are_counted_one_and_the_other_reported(seed, n_a, n_b):
     assert np.hypot(*np.subtract(m.center_xy, mine)) < 5
     assert np.hypot(*np.subtract(other, theirs)) < 8
     assert m.n_radial == (n_a if mine == a else n_b)
-    assert any(w.startswith("a second impact at") and f"--center {other[0]:.0f},{other[1]:.0f}" in w
+    assert any(w.startswith("another impact at") and f"--center {other[0]:.0f},{other[1]:.0f}" in w
                for w in m.warnings)
     assert m.to_dict()["other_impacts_xy"] == [[round(other[0], 2), round(other[1], 2)]]
     # The overlay marks the other impact (white) at its place.
@@ -231,10 +236,31 @@ def test_two_impacts_are_counted_one_and_the_other_reported(seed, n_a, n_b):
     # The first impact alone: no other.
     alone = analyze(_two_stars(seed, n_a, 0))
     assert alone.found and alone.n_radial == n_a and alone.other_impacts_xy == []
-    # Without the search for a second impact, the crack pieces point at no one place.
+    # Without the search for other impacts, the crack pieces point at no one place.
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(analyze_mod, "_second_impact", lambda cm, c: (None, c))
+        mp.setattr(analyze_mod, "_other_impacts", lambda cm, c: ([], c))
         assert "point at no one place" in analyze(img).reason
+
+
+@pytest.mark.parametrize("seed", [2, 8])
+def test_three_impacts_are_counted_one_and_both_others_reported(seed):
+    # Each other impact is looked for among the crack pixels that point at none found so far.
+    import glassfrac.photo._analyze as analyze_mod
+
+    a, b, c = (200.0, 250.0), (450.0, 130.0), (460.0, 370.0)
+    img = _stars(seed, ((a, 12, 420), (b, 10, 150), (c, 9, 140)))
+    m = analyze(img)
+    assert m.found, m.reason
+    assert np.hypot(*np.subtract(m.center_xy, a)) < 5 and m.n_radial == 12
+    assert len(m.other_impacts_xy) == 2
+    for theirs, other in zip((b, c), sorted(m.other_impacts_xy, key=lambda xy: xy[1])):
+        assert np.hypot(*np.subtract(other, theirs)) < 8
+        assert any(w.startswith("another impact at") and
+                   f"--center {other[0]:.0f},{other[1]:.0f}" in w for w in m.warnings)
+    # Looking for one other impact only, the third is not reported.
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(analyze_mod, "MAX_OTHER_IMPACTS", 1)
+        assert len(analyze(img).other_impacts_xy) == 1
 
 
 def test_the_halves_are_decided_early_as_refining_each_in_full_would():

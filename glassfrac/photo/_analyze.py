@@ -4,8 +4,8 @@ The steps of the data flow in order: gray at a working resolution, crack map, im
 (found or given), counts on circles, optional tempered-glass fragment statistics; the result
 is reported in the photo's own pixels. A photo whose cracks come out wide at the working
 resolution (a close-up) is analysed again at a lower one (see WIDE_PX), and a quiet photo in
-which no star was found is analysed again with a lower crack threshold (see FAINT_FLOOR). A
-second impact's star is reported beside the one counted (see SECOND_PROMINENCE). A photo
+which no star was found is analysed again with a lower crack threshold (see FAINT_FLOOR). Other
+impacts' stars are reported beside the one counted (see SECOND_PROMINENCE). A photo
 without a crack star gets ``found=False`` and a reason, never a made-up count.
 """
 
@@ -116,6 +116,15 @@ MIN_SUPPORT = 0.22
 # benchmarks/photo_two_impacts.py.
 SECOND_PROMINENCE = 3.5
 SECOND_POINTS = 1200
+# More impacts (a pane hit by several stones or shots): once one other impact is found, the next
+# is looked for among the crack pixels that point at none found so far, on the same bars, up to
+# MAX_OTHER_IMPACTS; the search runs again only where the last one found another, so a photo
+# with one impact costs the same. Session 32, dev seeds 964479-964498 (three impacts in random
+# time order, easy and medium): other impacts reported 9 -> 11 of 32 easy, 4 -> 5 of 32 medium,
+# none at no impact; on the two-impact dev patterns 964439-964478 no answer changed (a third was
+# looked for on the 34 easy and medium photos with a second, and never reported). Held out:
+# benchmarks/photo_two_impacts.py --impacts 3.
+MAX_OTHER_IMPACTS = 3
 # Wide cracks: the ridge filters' fine scales (up to 1.8 px) see a crack wider than about
 # WIDE_PX working px as two edges, and the count falls apart. Such a photo (a close-up) is
 # analysed again at the resolution that makes its cracks WIDE_TARGET px wide, and that answer
@@ -339,37 +348,45 @@ def _stands(c) -> bool:
                                                or c.support >= STABLE_SUPPORT)
 
 
-def _second_impact(cm, c):
-    """``(second, first)``: another impact's centre in the crack map ``cm`` besides the best
-    one ``c`` (_center.Center; None where there is none) and the first impact's centre (``c``
-    itself, or found again without the second's crack pieces where ``c`` failed the halves
-    test because half of them point at the second; see SECOND_PROMINENCE)."""
+def _other_impacts(cm, c):
+    """``(others, first)``: the centres of other impacts in the crack map ``cm`` besides the
+    best one ``c`` (_center.Center; at most MAX_OTHER_IMPACTS, each looked for among the
+    crack pixels that point at none found so far), and the first impact's centre (``c``
+    itself, or found again without the others' crack pieces where ``c`` failed the halves
+    test because the pieces point at several; see SECOND_PROMINENCE)."""
     from ._center import EXCLUDE_NEAR, find_center, support_at
 
     if not (_stands(c) or c.prominence >= MIN_PROMINENCE):
-        return None, c
+        return [], c
     apart = EXCLUDE_NEAR * math.hypot(*cm.shape)
     h, w = cm.shape
 
-    def alone(k, other) -> bool:
+    def alone(k, found) -> bool:
         return (k is not None and k.support >= MIN_SUPPORT and k.prominence >= SECOND_PROMINENCE
                 and round(k.stability * HALVES) >= MIN_STABLE_HALVES
                 and 0 <= k.xy[0] < w and 0 <= k.xy[1] < h
-                and math.dist(k.xy, other.xy) >= apart)
+                and all(math.dist(k.xy, o.xy) >= apart for o in found))
 
-    second = find_center(cm.crests, cm.ux, cm.uy, support_from=cm.skeleton, exclude=[c.xy],
-                         max_points=SECOND_POINTS, min_prominence=SECOND_PROMINENCE)
-    if not alone(second, c):
-        return None, c
-    if _stands(c):
-        # Its support among the pieces that do not point at the second.
-        support = support_at(cm.skeleton, cm.ux, cm.uy, c.xy, exclude=[second.xy])
-        return second, dataclasses.replace(c, support=support)
-    first = find_center(cm.crests, cm.ux, cm.uy, support_from=cm.skeleton, exclude=[second.xy],
+    others = []
+    while len(others) < MAX_OTHER_IMPACTS:
+        k = find_center(cm.crests, cm.ux, cm.uy, support_from=cm.skeleton,
+                        exclude=[c.xy] + [o.xy for o in others], max_points=SECOND_POINTS,
                         min_prominence=SECOND_PROMINENCE)
-    if not alone(first, second):
-        return None, c
-    return second, first
+        if not alone(k, [c, *others]):
+            break
+        others.append(k)
+    if not others:
+        return [], c
+    theirs = [o.xy for o in others]
+    if _stands(c):
+        # Its support among the pieces that point at none of the others.
+        support = support_at(cm.skeleton, cm.ux, cm.uy, c.xy, exclude=theirs)
+        return others, dataclasses.replace(c, support=support)
+    first = find_center(cm.crests, cm.ux, cm.uy, support_from=cm.skeleton, exclude=theirs,
+                        min_prominence=SECOND_PROMINENCE)
+    if not alone(first, others):
+        return [], c
+    return others, first
 
 
 def _given_faint_star(m: Measurement) -> bool:
@@ -467,13 +484,13 @@ def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug
         from ._tempered import fragment_stats
 
         m.fragments, m.dicing = fragment_stats(cm, pixel_scale=pixel_scale, center=center)
-    second = None  # another impact's centre (see SECOND_PROMINENCE)
+    others = []  # other impacts' centres (see SECOND_PROMINENCE)
     if center is None:
         c = find_center(cm.crests, cm.ux, cm.uy, support_from=cm.skeleton)
         if c is None:
             m.reason = "no straight crack pieces to locate an impact: not a star crack pattern"
             return _done(m, t0)
-        second, c = _second_impact(cm, c)
+        others, c = _other_impacts(cm, c)
         m.center_support = c.support
         wc = c.xy
         if not (0 <= wc[0] < cm.shape[1] and 0 <= wc[1] < cm.shape[0]):
@@ -559,13 +576,12 @@ def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug
         )
         return _done(m, t0)
     m.found = True
-    if second is not None:
-        ox, oy = second.xy[0] / scale, second.xy[1] / scale
-        m.other_impacts_xy = [(ox, oy)]
+    m.other_impacts_xy = [(o.xy[0] / scale, o.xy[1] / scale) for o in others]
+    for ox, oy in m.other_impacts_xy:
         m.warnings.append(
-            f"a second impact at ({ox:.0f}, {oy:.0f}) px: its cracks point at it, not at this "
-            f"centre; the count is of this one (give --center {ox:.0f},{oy:.0f} to count the "
-            "other)"
+            f"another impact at ({ox:.0f}, {oy:.0f}) px: its cracks point at it, not at this "
+            f"centre; the count is of this one (give --center {ox:.0f},{oy:.0f} to count that "
+            "one)"
         )
     m.warnings += count_warnings
     m.n_radial = counts.n_radial
