@@ -34,6 +34,19 @@ def test_json_and_overlay(tmp_path, photo):
     assert (tmp_path / "ov" / "star_overlay.png").is_file()
 
 
+def test_the_text_line_gives_the_count(photo):
+    path, _ = photo
+    rec = json.loads(CliRunner().invoke(cli, ["analyze", str(path), "--json"]).stdout)
+    res = CliRunner().invoke(cli, ["analyze", str(path)])
+    assert res.exit_code == 0, res.output
+    n, rings = rec["n_radial"], rec["n_rings"]
+    assert rings == 1  # "1 ring", not "1 rings"
+    lo, hi = rec["n_radial_interval"]
+    cx, cy = rec["center_xy"]
+    assert res.stdout == (f"{path}: {n} radial cracks ({lo}-{hi}), 1 ring, centre ({cx:.0f}, "
+                          f"{cy:.0f}) px, crushed zone r = {rec['crushed_zone_radius_px']:.0f} px\n")
+
+
 def test_bad_files_do_not_stop_the_others(tmp_path, photo):
     path, _ = photo
     (tmp_path / "junk.png").write_text("junk")

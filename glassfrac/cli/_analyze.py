@@ -105,10 +105,11 @@ def analyze_cmd(photos, center, px_per_mm, as_json, overlay_dir, workers):
             if rec["found"]:
                 lo, hi = rec["n_radial_interval"]
                 cx, cy = rec["center_xy"]
+                n, rings = rec["n_radial"], rec["n_rings"]
                 click.echo(
-                    f"{rec['file']}: {rec['n_radial']} radial cracks ({lo}-{hi}), "
-                    f"{rec['n_rings']} rings, centre ({cx:.0f}, {cy:.0f}) px, crushed zone "
-                    f"r = {rec['crushed_zone_radius_px']:.0f} px"
+                    f"{rec['file']}: {n} radial crack{'' if n == 1 else 's'} ({lo}-{hi}), "
+                    f"{rings} ring{'' if rings == 1 else 's'}, centre ({cx:.0f}, {cy:.0f}) px, "
+                    f"crushed zone r = {rec['crushed_zone_radius_px']:.0f} px"
                 )
             else:
                 click.echo(f"{rec['file']}: not counted: {rec['reason']}")
