@@ -472,6 +472,35 @@ def test_ring_rich_break_is_located_by_its_rings():
     assert m.n_rings >= 3
 
 
+def test_rings_of_an_oblique_view_are_ellipses():
+    # A view 49 deg from the pane's normal squashes the rings to ellipses of axes 0.65 : 1.
+    import cv2
+
+    import glassfrac.photo._count as count_mod
+
+    img, truth = render_photo(handmade_star(2, n_radial=10, n_rings=3), seed=2, level="easy",
+                              size=(480, 640))
+    squashed = cv2.resize(img, (416, 480), interpolation=cv2.INTER_AREA)  # across, x
+    for im, deg in ((squashed, 0.0), (np.ascontiguousarray(squashed.transpose(1, 0, 2)), 90.0)):
+        m = analyze(im)
+        assert m.found and abs(m.n_radial - truth["n_radial"]) <= 1
+        assert m.n_rings == truth["n_rings"] == 3
+        # The long semi-axes are the rings' radii (the pane's scale across the squash).
+        np.testing.assert_allclose(m.ring_radii_px, truth["ring_radii_px"], rtol=0.04)
+        assert abs(m.ring_axis_ratio - 0.65) <= 0.03
+        assert abs((m.ring_axis_deg - deg + 90) % 180 - 90) <= 5
+        rec = m.to_dict()
+        assert rec["ring_axis_ratio"] == m.ring_axis_ratio and rec["ring_axis_deg"] is not None
+    # On circles alone, the band round each radius misses a ring.
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(count_mod, "SQUASH_GAIN", float("inf"))
+        assert analyze(squashed).n_rings < 3
+    # Seen square on: circles.
+    m = analyze(img)
+    assert m.n_rings == 3 and m.ring_axis_ratio == 1.0 and m.ring_axis_deg == 0.0
+    assert analyze(squashed, center=truth["center_xy"] * np.array([416 / 640, 1])).n_rings == 3
+
+
 def test_single_crack_counts_from_a_given_centre():
     pat = handmade_star(1, n_radial=1, n_rings=0)
     img, truth = render_photo(pat, seed=5, level="easy", size=(480, 640))

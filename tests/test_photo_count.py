@@ -1,6 +1,7 @@
 """Pieces of the radial count: the slanted radial opening, tracks joined across a gap, the
 single-polarity crack map, the fine-scale ridge, a thin crack beside a wide one, the crushed
-zone's edge, the count's interval, the rings and the count along the cracks' paths."""
+zone's edge, the count's interval, the rings (on ellipses in an oblique view) and the count
+along the cracks' paths."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import numpy as np
 import pytest
 
 from glassfrac.photo._center import N_SECTORS, _sectors
-from glassfrac.photo._count import _lined_up, _median, _radial_opening, _rings, _tracks
+from glassfrac.photo._count import _lined_up, _median, _radial_opening, _rings, _squash, _tracks
 from glassfrac.photo._cracks import crack_map
 
 
@@ -485,3 +486,22 @@ def test_crests_count_where_the_skeleton_misses_faint_cracks_if_their_paths_agre
     kw["ridge"] = cv2.GaussianBlur(clutter, (0, 0), 1.0)
     counts = count_cracks(lone, ux, uy, c, **kw)
     assert counts.n_radial == 1
+
+
+def test_the_squash_of_an_oblique_view_is_read_off_its_rings():
+    # Ring arcs on ellipses 0.6 as wide along 30 deg as across it; on circles; and clutter.
+    def rings(q, deg, seed=0):
+        rng = np.random.default_rng(seed)
+        img = np.zeros((600, 800), np.uint8)
+        for a in (60, 110, 180):
+            start = rng.uniform(0, 360)
+            cv2.ellipse(img, (400, 300), (int(q * a), a), deg, start, start + 250, 1, 1)
+        return img.astype(bool)
+
+    q, phi = _squash(rings(0.6, 30), 400, 300, 20, 400)
+    assert abs(q - 0.6) <= 0.02 and abs(np.degrees(phi) - 30) <= 3
+    assert _squash(rings(1.0, 0), 400, 300, 20, 400) == (1.0, 0.0)
+    # Hardly squashed, the band round each radius holds the rings: circles.
+    assert _squash(rings(0.9, 30), 400, 300, 20, 400) == (1.0, 0.0)
+    clutter = np.random.default_rng(1).random((600, 800)) < 0.01
+    assert _squash(clutter, 400, 300, 20, 400) == (1.0, 0.0)

@@ -190,8 +190,12 @@ class Measurement:
     ``crack_width_px`` the median width of the cracks (full width at half depth of their
     profile across); ``count_radius_px`` the radius of the circle the radial count was read
     on (in an annulus just outside the crushed zone, where the count holds over the widest
-    range of radii). Tempered-glass results (``fragments``, ``dicing``) are present when asked for. ``debug`` holds the
-    working-resolution maps for the overlay and is not part of :meth:`to_dict`.
+    range of radii). ``ring_radii_px`` are the rings' radii, or in an oblique view, where the
+    rings are ellipses (see _count.SQUASH_GAIN), their long semi-axes: ``ring_axis_ratio`` is
+    then their short axis over their long one (1: circles) and ``ring_axis_deg`` the short
+    axis's direction (degrees from x right towards y down); both are None without rings.
+    Tempered-glass results (``fragments``, ``dicing``) are present when asked for. ``debug``
+    holds the working-resolution maps for the overlay and is not part of :meth:`to_dict`.
     With ``found`` False, ``reason`` says why, and every figure that belongs to a star is None
     or empty: ``center_xy``, ``center_support``, ``n_radial``, ``n_radial_interval``, the
     rings, ``crossings``, ``crushed_zone_radius_px`` and ``count_radius_px`` (a count around a
@@ -213,6 +217,8 @@ class Measurement:
     n_radial_interval: tuple[int, int] | None = None
     n_rings: int | None = None
     ring_radii_px: list[float] = dataclasses.field(default_factory=list)
+    ring_axis_ratio: float | None = None
+    ring_axis_deg: float | None = None
     crossings: list[tuple[float, int]] = dataclasses.field(default_factory=list)
     crushed_zone_radius_px: float | None = None
     count_radius_px: float | None = None
@@ -243,6 +249,8 @@ class Measurement:
             "n_radial_interval": None if self.n_radial_interval is None else list(self.n_radial_interval),
             "n_rings": self.n_rings,
             "ring_radii_px": [round(float(r), 1) for r in self.ring_radii_px],
+            "ring_axis_ratio": self.ring_axis_ratio,
+            "ring_axis_deg": None if self.ring_axis_deg is None else round(self.ring_axis_deg, 1),
             "crossings": [[round(float(r), 1), int(n)] for r, n in self.crossings],
             "crushed_zone_radius_px": None if self.crushed_zone_radius_px is None else round(self.crushed_zone_radius_px, 1),
             "count_radius_px": None if self.count_radius_px is None else round(self.count_radius_px, 1),
@@ -588,6 +596,10 @@ def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug
     m.n_radial_interval = counts.interval
     m.ring_radii_px = [r / scale for r in counts.ring_radii]
     m.n_rings = len(m.ring_radii_px)
+    if m.n_rings:
+        # The rings' shape (see _count.SQUASH_GAIN); a working resolution scales both axes.
+        m.ring_axis_ratio = float(counts.squash[0])
+        m.ring_axis_deg = math.degrees(counts.squash[1])
     spread = counts.interval[1] - counts.interval[0]
     if spread > max(2, 0.3 * counts.n_radial):
         m.warnings.append(

@@ -278,6 +278,24 @@ FIT_INSIDE = 0.8
 # (0.14-0.33); calibrate_photos.py (seed 0) then fits ring_scale 1.13, ring_growth 1.58 and
 # ring_scatter 0.24 (1.34, 1.64 and 0.32 before; the generator's 1, 1.6 and 0.05).
 RING_APART = 0.3
+# Oblique views: a pane seen at an angle is squashed along one direction of the photo, and its
+# rings, circles round the impact, become ellipses of one shape: the long axis keeps the ring's
+# radius, the short one is q times it. The band of +-7 % of the radius holds rings seen down to
+# q of about 0.8; below, the rings are looked for on ellipses (_squash) where the ring pixels'
+# radii on them fall SQUASH_GAIN times sharper together than on circles, with q between
+# SQUASH_MIN (a view 60 deg from the pane's normal) and SQUASH_MAX. Session 32, dev seeds
+# 964479-964508 squashed across x with cv2.resize, rings exact before -> after: easy at q 0.7
+# 19 -> 29 of 30, at 0.6 16 -> 29; medium at 0.8 19 -> 22, 0.7 10 -> 16, 0.6 8 -> 14; at q 1
+# and 0.9 the same. A bar of 1.5 changed the rings of 7 of the 360 medium to extreme dev photos
+# and of 2 crops (one more false star): the ring pixels of unsquashed photos, clutter mostly,
+# gain up to 2.2 (30 hard and 30 extreme ones). At 2.5, with q of 0.8 at most, no answer of the
+# 880 one-impact dev photos and crops (seeds 964000-964119, their easy ones, i = 936-1335)
+# changed. 4-9 ms on the busy 2 MP photos of benchmarks/photo_speed.py. Held out:
+# benchmarks/photo_oblique.py.
+SQUASH_MIN = 0.5
+SQUASH_MAX = 0.8
+SQUASH_GAIN = 2.5
+SQUASH_POINTS = 2000
 
 
 @dataclasses.dataclass
@@ -297,6 +315,9 @@ class Counts:
     crossing_points: list[np.ndarray]
     warnings: list[str]
     count_radius: float = 0.0
+    # The view's squash (see SQUASH_GAIN): the rings' short axis over their long one, and the
+    # short axis's direction [rad, from x right towards y down].
+    squash: tuple[float, float] = (1.0, 0.0)
 
 
 def _circle(cx, cy, r, shape):
@@ -524,10 +545,11 @@ def count_cracks(
         profile.append((float(r), int(round(n / ok.mean()))))
 
     # --- rings ------------------------------------------------------------------------
-    ring_radii = _rings(ring_d, cx, cy, start, r_far)
+    squash = _squash(ring, cx, cy, 1.3 * start + 4, r_far)
+    ring_radii = _rings(ring_d, cx, cy, start, r_far, squash=squash)
     return Counts(
         crushed_radius, count_radii, counts_arr, n_radial, interval, profile, ring_radii,
-        valid, radial, ring, points, warnings, count_radius,
+        valid, radial, ring, points, warnings, count_radius, squash,
     )
 
 
@@ -546,18 +568,23 @@ def _largest_inside(center, shape, share: float) -> float:
     return float(r[n - 1, 0]) if n > 0 else 1.0
 
 
-def _polar(img: np.ndarray, center, r_max: float, n_theta: int):
+def _polar(img: np.ndarray, center, r_max: float, n_theta: int, squash=(1.0, 0.0)):
     """``img`` resampled on circles: (n_theta, radius [1 px]) arrays of the values and of
     whether each sample lies inside the image. (``cv2.warpPolar`` leaves the samples outside
-    the image undefined, so the maps are built here and read with a constant border.)"""
+    the image undefined, so the maps are built here and read with a constant border.) With
+    ``squash`` (q, phi), on ellipses instead, ``q`` times as wide along the direction ``phi``
+    [rad] as across it; the radius is the long semi-axis."""
     import cv2
 
     n_r = int(math.ceil(r_max)) + 1
     h, w = img.shape[:2]
     t = (2 * np.pi / n_theta) * np.arange(n_theta, dtype=np.float32)
     r = np.arange(n_r, dtype=np.float32)
-    mx = (np.float32(center[0]) + np.cos(t)[:, None] * r[None]).astype(np.float32)
-    my = (np.float32(center[1]) + np.sin(t)[:, None] * r[None]).astype(np.float32)
+    q, phi = squash
+    ex = q * np.cos(t) * math.cos(phi) - np.sin(t) * math.sin(phi)
+    ey = q * np.cos(t) * math.sin(phi) + np.sin(t) * math.cos(phi)
+    mx = (np.float32(center[0]) + ex[:, None] * r[None]).astype(np.float32)
+    my = (np.float32(center[1]) + ey[:, None] * r[None]).astype(np.float32)
     pol = cv2.remap(img, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0) > 0
     ins = (mx > -0.5) & (my > -0.5) & (mx < w - 0.5) & (my < h - 0.5)
     return pol, ins
@@ -924,6 +951,66 @@ def _lined_up(ids, rows, cols, cmin, cmax, n_theta: int, max_gap: float, link_ro
     return pairs
 
 
+def _squash(ring, cx, cy, r_lo, r_hi) -> tuple[float, float]:
+    """The view's squash (q, phi) (see _squash_search), or (1, 0) where it gains under
+    SQUASH_GAIN."""
+    gain, q, phi = _squash_search(ring, cx, cy, r_lo, r_hi)
+    return (q, phi) if q <= SQUASH_MAX and gain >= SQUASH_GAIN else (1.0, 0.0)
+
+
+def _squash_search(ring, cx, cy, r_lo, r_hi) -> tuple[float, float, float]:
+    """``(gain, q, phi)``: the view's squash from the ring pixels ``ring`` (mask) between
+    ``r_lo`` and ``r_hi`` [px] of the centre: the ellipses round it, ``q`` times as wide
+    along the direction ``phi`` [rad] as across it, on which the pixels' radii (long
+    semi-axes) fall together best, judged by the share of pixel pairs in one bin of 2 % of
+    the radius (smoothed by a bin either side), and ``gain`` how much sharper they fall than
+    on circles. Searched on a grid of q 0.05 and phi 10 deg up to just over SQUASH_MAX, then
+    where the best comes near the bar, of 0.01 and 2 deg around it, with at most
+    SQUASH_POINTS of the pixels (every k-th)."""
+    ys, xs = np.nonzero(ring)
+    if len(xs) < 50:
+        return 1.0, 1.0, 0.0
+    step = max(1, len(xs) // SQUASH_POINTS)
+    dx = (xs[::step] - cx).astype(np.float32)
+    dy = (ys[::step] - cy).astype(np.float32)
+    lo, hi = math.log(max(r_lo, 2.0)), math.log(max(r_hi, r_lo + 4.0, 3.0))
+    nb = int(math.ceil((hi - lo) / 0.02)) + 1
+
+    def along_across(phis: np.ndarray):
+        c, s = np.cos(phis)[:, None], np.sin(phis)[:, None]
+        return (dx * c + dy * s) ** 2, (dy * c - dx * s) ** 2
+
+    def sharpness(q: float, along: np.ndarray, across: np.ndarray) -> np.ndarray:
+        # log of the long semi-axis, in bins
+        b = (0.5 * np.log(np.maximum(along / (q * q) + across, 1e-6)) - lo) / 0.02
+        ok = (b >= 0) & (b < nb - 1)
+        rows = np.broadcast_to(np.arange(len(b))[:, None], b.shape)
+        hist = np.bincount((rows[ok] * nb + b[ok].astype(int)), minlength=len(b) * nb)
+        hist = hist.reshape(len(b), nb).astype(float)
+        hist[:, 1:-1] = hist[:, :-2] + 2 * hist[:, 1:-1] + hist[:, 2:]
+        return (hist ** 2).sum(1) / np.maximum(hist.sum(1), 1.0) ** 2
+
+    circle = float(sharpness(1.0, *along_across(np.zeros(1)))[0])
+    best = (circle, 1.0, 0.0)
+    phis = np.radians(np.arange(0, 180, 10.0))
+    aa = along_across(phis)
+    for q in np.arange(SQUASH_MIN, SQUASH_MAX + 0.075, 0.05):
+        v = sharpness(float(q), *aa)
+        if v.max() > best[0]:
+            best = (float(v.max()), float(q), float(phis[v.argmax()]))
+    _, q0, phi0 = best
+    # The finer grid only where the coarse one came near the bar.
+    if q0 < 1 and best[0] >= 0.8 * SQUASH_GAIN * circle:
+        phis = phi0 + np.radians(np.arange(-8, 9, 2.0))
+        aa = along_across(phis)
+        for q in np.arange(max(SQUASH_MIN, q0 - 0.04), q0 + 0.045, 0.01):
+            v = sharpness(float(q), *aa)
+            if v.max() > best[0]:
+                best = (float(v.max()), float(q), float(phis[v.argmax()] % np.pi))
+    value, q, phi = best
+    return value / max(circle, 1e-12), round(q, 2), phi
+
+
 def _held_counts(totals: np.ndarray) -> list[int]:
     """The counts that ``totals`` (the count on each circle of the annulus) keeps over at
     least HELD_SHARE of the annulus (and PLATEAU_WIN circles) somewhere in its middle half."""
@@ -934,14 +1021,21 @@ def _held_counts(totals: np.ndarray) -> list[int]:
             and a < 3 * width // 4]
 
 
-def _rings(ring_d, cx, cy, r_crushed, r_far, *, tol=0.07, min_cover=0.3) -> list[float]:
+def _rings(ring_d, cx, cy, r_crushed, r_far, *, tol=0.07, min_cover=0.3,
+           squash=(1.0, 0.0)) -> list[float]:
     """Radii where ring pixels cover at least ``min_cover`` of the visible turn, each within a
-    band of +-``tol`` of the radius (oblique views turn rings into ellipses), apart from the
-    crushed zone (see RING_APART) and from each other by the band."""
+    band of +-``tol`` of the radius (a slightly oblique view turns rings into ellipses), apart
+    from the crushed zone (see RING_APART) and from each other by the band. With ``squash``
+    (see _squash), on its ellipses: the radii are their long semi-axes."""
     from scipy.signal import find_peaks
 
     n_theta = 720
-    polar, inside = _polar(ring_d.astype(np.uint8), (cx, cy), max(8, r_far), n_theta)
+    q = squash[0]
+    if q < 1:
+        # The crushed zone's radius was measured over all directions, the long semi-axes
+        # reach 1 / q as far as the short ones.
+        r_crushed, r_far = 2 * r_crushed / (1 + q), r_far / q
+    polar, inside = _polar(ring_d.astype(np.uint8), (cx, cy), max(8, r_far), n_theta, squash)
     n_r = polar.shape[1]
     cs = np.concatenate([np.zeros((n_theta, 1), np.int32), np.cumsum(polar, axis=1)], axis=1)
     r = np.arange(n_r)

@@ -2,15 +2,16 @@
 
 Drawn on the dimmed working image: crack pixels coloured by what they counted as (green
 radial, blue ring, gray other), the centre (red cross), the crushed zone (orange circle), the
-counting circles (yellow) with a red dot at each crossing counted, the rings found (cyan),
-another impact in the photo (a white diagonal cross: not the one counted), and a caption with
-the count, its interval and the warnings. Without a star, the caption gives the reason, and
-only the centre that was tried is drawn (a magenta cross), the crack pixels coloured by how
-they lie around it.
+counting circles (yellow) with a red dot at each crossing counted, the rings found (cyan;
+ellipses in an oblique view), other impacts in the photo (white diagonal crosses: not the one
+counted), and a caption with the count, its interval and the warnings. Without a star, the
+caption gives the reason, and only the centre that was tried is drawn (a magenta cross), the
+crack pixels coloured by how they lie around it.
 """
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -58,8 +59,11 @@ def render_overlay(measurement) -> np.ndarray:
             if counts.crushed_radius > 0:
                 cv2.circle(img, c, int(round(counts.crushed_radius)), (255, 140, 0), 2,
                            cv2.LINE_AA)
+            q, phi = counts.squash
             for r in counts.ring_radii:
-                cv2.circle(img, c, int(round(r)), (0, 230, 230), 1, cv2.LINE_AA)
+                # An ellipse in an oblique view: q times r along phi, r across.
+                cv2.ellipse(img, c, (int(round(q * r)), int(round(r))), math.degrees(phi), 0,
+                            360, (0, 230, 230), 1, cv2.LINE_AA)
         arm = max(6, int(0.015 * max(img.shape)))
         colour = (255, 0, 0) if m.found else TRIED
         cv2.line(img, (c[0] - arm, c[1]), (c[0] + arm, c[1]), colour, 2, cv2.LINE_AA)
@@ -73,7 +77,9 @@ def render_overlay(measurement) -> np.ndarray:
     if m.found:
         lines = [
             f"radials: {m.n_radial} (range {m.n_radial_interval[0]}-{m.n_radial_interval[1]})"
-            f"   rings: {m.n_rings}",
+            f"   rings: {m.n_rings}"
+            + ("" if (m.ring_axis_ratio or 1) >= 1 else
+               f" (ellipses, short axis {m.ring_axis_ratio:.2f} of the long: an oblique view)"),
             f"centre ({m.center_xy[0]:.0f}, {m.center_xy[1]:.0f}) px"
             + ("" if m.center_support is None else f", {100 * m.center_support:.0f}% of cracks point at or circle it")
             + ("  [given]" if m.center_given else ""),
