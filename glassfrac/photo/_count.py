@@ -291,7 +291,9 @@ RING_APART = 0.3
 # gain up to 2.2 (30 hard and 30 extreme ones). At 2.5, with q of 0.8 at most, no answer of the
 # 880 one-impact dev photos and crops (seeds 964000-964119, their easy ones, i = 936-1335)
 # changed. 4-9 ms on the busy 2 MP photos of benchmarks/photo_speed.py. Held out:
-# benchmarks/photo_oblique.py.
+# benchmarks/photo_oblique.py; on benchmarks/photo_accuracy.py's first set one photo of 320
+# changed: a coffee cup's rim behind the glass, an ellipse round the impact (gain 3.2), was
+# taken for a ring (medium 7450026: 2 rings, the truth 1).
 SQUASH_MIN = 0.5
 SQUASH_MAX = 0.8
 SQUASH_GAIN = 2.5
