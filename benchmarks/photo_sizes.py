@@ -26,8 +26,9 @@ import numpy as np
 
 from _util import write_results
 
-# Seeds 7980000 on were first run on the analysis as it stands (session 33; dev seeds
-# 964509-964538 were looked at before).
+# Seeds 7980000 on were first run on commit 22ef86d (session 33; dev seeds 964509-964538 had
+# been looked at before), then once more on the lower crack floors of small photos
+# (SMALL_FLOOR_POWER in glassfrac/photo/_cracks.py, chosen on the dev seeds).
 SEED0 = 7_980_000
 LEVELS = ("easy", "medium", "hard")
 # (rows, cols); the renderer's own size is the one reduced from.

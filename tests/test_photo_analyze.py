@@ -588,6 +588,30 @@ def test_wide_cracks_are_counted_at_a_lower_resolution():
     assert not m.found or abs(m.n_radial - truth_crossings(truth, m.count_radius_px)) > 1
 
 
+@pytest.mark.parametrize("seed, level", [(3, "medium"), (4, "easy")])
+def test_a_photo_reduced_to_300_px_keeps_its_faint_rings(monkeypatch, seed, level):
+    # A copy of a photo reduced for a web page: its rings, thinner than a pixel now, lost
+    # contrast with the reduction, and the crack map's floors come down for a photo smaller
+    # than MAX_SIDE (see SMALL_FLOOR_POWER).
+    import cv2
+
+    from glassfrac.photo import _cracks as cracks
+    from glassfrac.photo.synth import truth_crossings
+
+    assert cracks.photo_floor(0.04, 4000) == 0.04 == cracks.photo_floor(0.04, cracks.MAX_SIDE)
+    assert cracks.photo_floor(0.04, 400) == pytest.approx(0.04 * (400 / 1024) ** 0.25)
+    img, truth = render_photo(handmade_star(seed, n_radial=12, n_rings=2), seed=seed,
+                              level=level)
+    small = cv2.resize(img, (400, 300), interpolation=cv2.INTER_AREA)
+    m = analyze(small)
+    assert m.found, m.reason
+    assert m.n_radial == truth_crossings(truth, m.count_radius_px * 1024 / 400) == 12
+    assert m.n_rings == truth["n_rings"] == 2
+    # With the floors of a full-size photo a ring is lost.
+    monkeypatch.setattr(cracks, "SMALL_FLOOR_POWER", 0.0)
+    assert analyze(small).n_rings < 2
+
+
 def test_no_second_look_for_wide_cracks_where_the_first_sees_no_star(monkeypatch):
     # scikit-image's brick wall: its mortar lines measure wider than WIDE_PX, but only about a
     # quarter of its crack pieces point at the best centre, and the second look keeps a star

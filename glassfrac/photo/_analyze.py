@@ -450,7 +450,7 @@ def _support(m: Measurement, center) -> float:
 def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug,
              floor: float | None = None, responses=None) -> Measurement:
     """:func:`analyze` at one working resolution (``max_side``, default MAX_SIDE)."""
-    from ._cracks import HIGH_FLOOR, MAX_SIDE, crack_map, weber, working_gray
+    from ._cracks import HIGH_FLOOR, MAX_SIDE, crack_map, photo_floor, weber, working_gray
     from ._center import find_center
     from ._count import count_cracks
 
@@ -479,8 +479,8 @@ def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug
     if float(gray.max() - gray.min()) < 2.0 / 255.0:
         m.reason = "the photo is uniform (no contrast at all): nothing to measure"
         return _done(m, t0)
-    cm = crack_map(work, scale=scale, floor=HIGH_FLOOR if floor is None else floor,
-                   responses=responses)
+    cm = crack_map(work, scale=scale, responses=responses,
+                   floor=photo_floor(HIGH_FLOOR if floor is None else floor, max(h0, w0)))
     m._crack_map = cm
     if keep_debug:
         m.debug = {"crack_map": cm}

@@ -21,7 +21,7 @@ import numpy as np
 
 from ._pool import threads
 
-__all__ = ["CrackMap", "crack_map", "select", "weber", "working_gray"]
+__all__ = ["CrackMap", "crack_map", "photo_floor", "select", "weber", "working_gray"]
 
 # Working resolution: the long side is brought into this range. Below it, 1-px cracks of a
 # small photo merge when radials crowd near the centre; above it, the analysis gets slow and
@@ -95,6 +95,33 @@ LOW_FLOOR = 0.015
 HIGH_MIN = 0.012
 HIGH_REL = 0.5
 SHARP_NOISE = 6.0
+# Those floors were set on photos of MAX_SIDE px and more, whose thin cracks the reduction to
+# the working resolution keeps at full contrast. A photo that is smaller than that was
+# reduced before it came (a web page's or a message's copy of the camera's photo), and a
+# crack that became thinner than a pixel lost contrast with it: in a photo of 768 x 1024
+# reduced to 300 x 400 with cv2.INTER_AREA, the ridge along the rendered cracks fell to 0.45
+# of its value (median; medium dev photo 964516), and most of it fell under the floor. So the
+# floors are multiplied by (long side / MAX_SIDE) ** SMALL_FLOOR_POWER below MAX_SIDE (0.79 at
+# 400 px, 0.89 at 640). Session 33, dev seeds 964509-964538 (benchmarks/photo_sizes.py's
+# photos reduced to 300 x 400 and 480 x 640, 30 a level), within max(1, 15 %) before ->
+# after: easy 1.00 -> 1.00 at both sizes, rings exact 0.73 -> 0.83 and 0.90 -> 0.93; medium
+# 0.80 -> 0.83 and 0.83 -> 0.93, rings 0.60 -> 0.73 and 0.60 -> 0.73; hard 0.10 -> 0.20 and
+# 0.13 -> 0.30. False stars: on the 400 crack-free crops (i = 936-1335) reduced to 400 and
+# 640 px on the long side 10 -> 13 (7 of them crops of a clock's face, hour marks round its
+# hands) and 17 -> 10; on 22 of scikit-image's sample photos at their own size (371-1411
+# px), sharp and blurred by 2 px, 2 -> 2 of 44 ("shepp_logan_phantom" twice -> it and
+# "logo"). A power of 0.5 did as well on the dev photos but made 5 of those 44 stars
+# ("chelsea" and "cat", whose whiskers meet on the muzzle, "clock", "logo" twice); 1 (the
+# contrast that a crack much thinner than a pixel keeps) made 11 crops of the clock stars at
+# 400 px.
+# Held out (benchmarks/photo_sizes.py, seeds 7980000-7980039, 40 a level), at 300 x 400 and
+# 480 x 640 before -> after: rings exact easy 0.725 -> 0.925 and 0.90 -> 0.95, medium 0.35 ->
+# 0.40 and 0.40 -> 0.40, hard 0.075 -> 0.10 and 0.075 -> 0.125; the radial count within
+# max(1, 15 %) easy 1.00 -> 0.975 and 1.00 -> 1.00, medium 0.625 -> 0.70 and 0.75 -> 0.725,
+# hard 0.15 -> 0.20 and 0.275 -> 0.20 (it gained as many photos as it lost: the counts rose,
+# which helped where faint cracks were missed and hurt where clutter was counted too). Photos
+# of MAX_SIDE px and more are analysed as before.
+SMALL_FLOOR_POWER = 0.25
 
 
 @dataclasses.dataclass
@@ -131,6 +158,13 @@ class CrackMap:
     @property
     def shape(self) -> tuple[int, int]:
         return self.gray.shape
+
+
+def photo_floor(floor: float, long_side: int) -> float:
+    """The crack map's ``floor`` (see :func:`crack_map`) for a photo of ``long_side`` px:
+    lower for a photo smaller than MAX_SIDE, whose thin cracks lost contrast when it was
+    reduced (see SMALL_FLOOR_POWER)."""
+    return floor * min(1.0, long_side / MAX_SIDE) ** SMALL_FLOOR_POWER
 
 
 def working_gray(gray: np.ndarray, *, max_side: int = MAX_SIDE, min_side: int = MIN_SIDE):
