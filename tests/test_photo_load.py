@@ -10,7 +10,7 @@ import pytest
 from PIL import Image
 
 from glassfrac._errors import GlassfracError
-from glassfrac.photo import load_image, to_gray
+from glassfrac.photo import analyze, load_image, read_image, to_gray
 
 
 @pytest.fixture()
@@ -129,3 +129,31 @@ def test_loading_in_threads_leaves_the_warning_filters_as_they_were(tmp_path, pi
     for t in workers:
         t.join()
     assert list(warnings.filters) == before
+
+
+def test_a_truncated_png_is_refused_before_libpng_prints_its_own_complaint(tmp_path, pic, capfd):
+    cv2.imwrite(str(tmp_path / "p.png"), np.tile(pic, (4, 4, 1)))
+    data = (tmp_path / "p.png").read_bytes()
+    (tmp_path / "cut.png").write_bytes(data[: len(data) // 2])
+    capfd.readouterr()
+    with pytest.raises(GlassfracError, match="truncated"):
+        load_image(tmp_path / "cut.png")
+    assert "libpng" not in capfd.readouterr().err
+
+
+def test_a_file_of_several_pages_gives_its_first_and_says_so(tmp_path, pic):
+    first, second = Image.fromarray(pic[:, :, 0]), Image.fromarray(255 - pic[:, :, 0])
+    first.save(tmp_path / "two.tif", save_all=True, append_images=[second])
+    image, notes = read_image(tmp_path / "two.tif")
+    np.testing.assert_array_equal(image, pic[:, :, 0])
+    assert len(notes) == 1 and "2 pages or frames" in notes[0]
+    np.testing.assert_array_equal(load_image(tmp_path / "two.tif"), image)
+    assert notes[0] in analyze(tmp_path / "two.tif").warnings
+    first.save(tmp_path / "one.tif")
+    assert read_image(tmp_path / "one.tif")[1] == []
+    # A phone's JPEG with a preview frame (MPO) is one photo.
+    Image.fromarray(pic).save(tmp_path / "phone.jpg", "MPO", save_all=True,
+                              append_images=[Image.fromarray(pic[::2, ::2].copy())])
+    with Image.open(tmp_path / "phone.jpg") as im:
+        assert im.format == "MPO" and im.n_frames == 2
+    assert read_image(tmp_path / "phone.jpg")[1] == []

@@ -21,7 +21,7 @@ import numpy as np
 
 from .._errors import GlassfracError
 from ._center import HALVES
-from ._load import load_image, to_gray
+from ._load import read_image, to_gray
 from ._pool import one_blas_thread
 
 __all__ = ["Measurement", "analyze"]
@@ -299,9 +299,10 @@ def analyze(
     keeps the working maps for :func:`write_overlay`.
     """
     t0 = time.perf_counter()
+    notes = []
     if isinstance(image, (str, Path)):
         file = str(image) if file is None else file
-        image = load_image(image)
+        image, notes = read_image(image)
     kw = dict(center=center, pixel_scale=pixel_scale, tempered=tempered, file=file,
               keep_debug=keep_debug)
     # BLAS on one thread: the analysis runs its independent pieces in threads of its own
@@ -311,6 +312,7 @@ def analyze(
     # cores, and 5-10 % longer).
     with one_blas_thread():
         m = _looks(image, max_side, center, kw)
+    m.warnings.extend(notes)
     m._crack_map = None
     if keep_debug and m.debug and m.debug.get("crack_map") is not None:
         m.debug["crack_map"].responses = None  # tens of MB the overlay does not need

@@ -21,7 +21,7 @@ import numpy as np
 
 from .._errors import GlassfracError
 
-__all__ = ["load_image", "to_gray"]
+__all__ = ["load_image", "read_image", "to_gray"]
 
 _JPEG_EOI = b"\xff\xd9"
 _PNG_IEND = b"IEND\xaeB`\x82"
@@ -41,8 +41,15 @@ def load_image(path: str | Path) -> np.ndarray:
     """The pixels of the image file ``path``, EXIF orientation applied.
 
     Returns (rows, cols) for gray images, else (rows, cols, 3) RGB or (rows, cols, 4) RGBA, in
-    the file's own dtype (uint8 or uint16; float32 for floating-point TIFF/EXR).
+    the file's own dtype (uint8 or uint16; float32 for floating-point TIFF/EXR). A file of
+    several pages or frames (a multi-page TIFF, an animated GIF) gives its first.
     """
+    return read_image(path)[0]
+
+
+def read_image(path: str | Path) -> tuple[np.ndarray, list[str]]:
+    """``(pixels, notes)``: :func:`load_image`'s pixels, and what a reader of the result should
+    know about the file (that it holds more pages or frames than the one read)."""
     import cv2
 
     path = Path(path)
@@ -53,12 +60,12 @@ def load_image(path: str | Path) -> np.ndarray:
     data = path.read_bytes()
     if not data:
         raise GlassfracError(f"photo {str(path)!r} is empty (0 bytes); expected an image file")
-    size, orientation = _header(path, data)
+    size, orientation, frames = _header(path, data)
     if size is not None:
         _check_size(path, size[0] * size[1], size)
-    buf = np.frombuffer(data, np.uint8)
-    image = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+    # Before OpenCV decodes: its libpng prints its own complaint of a truncated PNG to stderr.
     _check_complete(path, data)
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     if image is None or image.size == 0:
         raise GlassfracError(
             f"photo {str(path)!r} is not an image OpenCV can read (expected JPEG, PNG, TIFF, "
@@ -73,7 +80,13 @@ def load_image(path: str | Path) -> np.ndarray:
             image = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
         elif image.shape[2] == 4:
             image = cv2.cvtColor(image, cv2.COLOR_BGRA2RGBA)
-    return np.ascontiguousarray(_orient(image, orientation))
+    notes = []
+    if frames > 1:
+        notes.append(
+            f"the file holds {frames} pages or frames; only the first was analysed (save the "
+            "others as files of their own to analyse them)"
+        )
+    return np.ascontiguousarray(_orient(image, orientation)), notes
 
 
 def _check_size(path: Path, pixels: int, size: tuple[int, int] | None = None) -> None:
@@ -125,9 +138,9 @@ def _pillow_quiet():
         yield
 
 
-def _header(path: Path, data: bytes) -> tuple[tuple[int, int] | None, int]:
+def _header(path: Path, data: bytes) -> tuple[tuple[int, int] | None, int, int]:
     """The image's (width, height) from its header, None where Pillow cannot read the file,
-    and its EXIF orientation (1 without one)."""
+    its EXIF orientation (1 without one) and its number of pages or frames (1 where unknown)."""
     from PIL import Image, UnidentifiedImageError
 
     try:
@@ -137,7 +150,13 @@ def _header(path: Path, data: bytes) -> tuple[tuple[int, int] | None, int]:
                 orientation = int(im.getexif().get(0x0112, 1) or 1)
             except (OSError, ValueError, SyntaxError, TypeError):
                 orientation = 1
-            return size, orientation
+            try:
+                # A phone's JPEG is often an MPO whose second frame is its preview or depth
+                # map, not a photo the user means.
+                frames = 1 if im.format == "MPO" else int(getattr(im, "n_frames", 1) or 1)
+            except (OSError, ValueError, SyntaxError, TypeError, EOFError):
+                frames = 1
+            return size, orientation, frames
     except Image.DecompressionBombError as e:
         # Pillow refuses a file of more than twice its Image.MAX_IMAGE_PIXELS before it
         # gives the size; the message holds the number of pixels.
@@ -151,7 +170,7 @@ def _header(path: Path, data: bytes) -> tuple[tuple[int, int] | None, int]:
             f"{MAX_PHOTO_PIXELS}): reduce the photo, or raise that limit"
         ) from None
     except (UnidentifiedImageError, OSError, ValueError, SyntaxError):
-        return None, 1
+        return None, 1, 1
 
 
 def _orient(image: np.ndarray, orientation: int) -> np.ndarray:
