@@ -27,8 +27,10 @@ import numpy as np
 from _util import write_results
 
 # Seeds 7980000 on were first run on commit 22ef86d (session 33; dev seeds 964509-964538 had
-# been looked at before), then once more on the lower crack floors of small photos
-# (SMALL_FLOOR_POWER in glassfrac/photo/_cracks.py, chosen on the dev seeds).
+# been looked at before), then once more on the lower crack floors of small photos (session
+# 33), and once more on the enlargement of small photos to MIN_SIDE in
+# glassfrac/photo/_cracks.py (session 34, chosen on dev seeds 964509-964538 and
+# 964541-964600, held out on 7980040-7980079 before this run).
 SEED0 = 7_980_000
 LEVELS = ("easy", "medium", "hard")
 # (rows, cols); the renderer's own size is the one reduced from.

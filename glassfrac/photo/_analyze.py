@@ -292,8 +292,9 @@ def analyze(
     ``pixel_scale``: photo pixels per metre [px/m]; with it, tempered-glass dicing counts in
     50 mm x 50 mm squares are reported. ``tempered``: also report fragment statistics (default:
     when ``pixel_scale`` is given). ``max_side``: longest side of the working image [px]
-    (default 1024; without it, a photo whose cracks are wide at that resolution is analysed
-    again at a lower one, see WIDE_PX). A quiet photo in which no star was found is analysed
+    (default 1024; a smaller photo is enlarged to it, or to MIN_SIDE in
+    glassfrac.photo._cracks where that is lower; without it, a photo whose cracks are
+    wide at that resolution is analysed again at a lower one, see WIDE_PX). A quiet photo in which no star was found is analysed
     again with a lower crack threshold (see FAINT_FLOOR; with ``center`` given, see
     _given_faint_star). ``keep_debug``
     keeps the working maps for :func:`write_overlay`.
@@ -452,7 +453,7 @@ def _support(m: Measurement, center) -> float:
 def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug,
              floor: float | None = None, responses=None) -> Measurement:
     """:func:`analyze` at one working resolution (``max_side``, default MAX_SIDE)."""
-    from ._cracks import HIGH_FLOOR, MAX_SIDE, crack_map, photo_floor, weber, working_gray
+    from ._cracks import HIGH_FLOOR, MAX_SIDE, crack_map, weber, working_gray
     from ._center import find_center
     from ._count import count_cracks
 
@@ -481,8 +482,8 @@ def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug
     if float(gray.max() - gray.min()) < 2.0 / 255.0:
         m.reason = "the photo is uniform (no contrast at all): nothing to measure"
         return _done(m, t0)
-    cm = crack_map(work, scale=scale, responses=responses,
-                   floor=photo_floor(HIGH_FLOOR if floor is None else floor, max(h0, w0)))
+    cm = crack_map(work, scale=scale, floor=HIGH_FLOOR if floor is None else floor,
+                   responses=responses)
     m._crack_map = cm
     if keep_debug:
         m.debug = {"crack_map": cm}

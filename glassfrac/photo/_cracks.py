@@ -21,12 +21,28 @@ import numpy as np
 
 from ._pool import threads
 
-__all__ = ["CrackMap", "crack_map", "photo_floor", "select", "weber", "working_gray"]
+__all__ = ["CrackMap", "crack_map", "select", "weber", "working_gray"]
 
-# Working resolution: the long side is brought into this range. Below it, 1-px cracks of a
-# small photo merge when radials crowd near the centre; above it, the analysis gets slow and
-# gains nothing that the crack-preserving reduction has not kept.
-MIN_SIDE = 640
+# Working resolution: the long side is brought into this range. Above it, the analysis gets
+# slow and gains nothing that the crack-preserving reduction has not kept. Below it, a photo
+# is enlarged (cubic): the analysis's lengths in pixels (filter scales, segment lengths, the
+# counting annulus, the voting grid) were set on photos analysed at MAX_SIDE, and a small
+# photo analysed at its own size had 1-px cracks that merged where radials crowd near the
+# centre, and lost the thin ones. Session 34: MIN_SIDE 640 -> 1024, on benchmarks/
+# photo_sizes.py's photos reduced to 300 x 400 and 480 x 640 with cv2.INTER_AREA. Dev seeds
+# 964509-964538 and 964541-964600 (90 a level), within max(1, 15 %): medium 0.74 -> 0.79
+# and 0.81 -> 0.91, hard 0.28 -> 0.28 and 0.29 -> 0.46, easy rings exact 0.87 -> 0.88 and
+# 0.90 -> 0.98. Held out (seeds 7980040-7980079, 40 a level): medium 0.85 -> 0.90 and
+# 0.825 -> 0.975, hard 0.175 -> 0.375 and 0.30 -> 0.425, easy exact 0.80 -> 0.75 and 0.80 ->
+# 0.95, rings exact easy 0.90 -> 0.95 and 0.90 -> 0.975, medium 0.525 -> 0.60 and 0.55 ->
+# 0.875. False stars on the 400 crack-free crops (i = 936-1335) reduced to 400 and 640 px: 8
+# and 13 before, 7 and 10 after; on 22 of scikit-image's sample photos at their own size
+# (371-1411 px), sharp and blurred by 2 px: 2 of 44 before and after. It replaced the lower
+# crack floors of small photos (session 33: floors x (long side / 1024) ** 0.25). Kept on the
+# enlarged photos, those did better at 300 x 400 on the dev seeds (medium 0.90 against 0.79),
+# but made scikit-image's "chelsea" (whiskers meeting on the muzzle) a star, with 17 of 24
+# halves, and 21 of the crops. Small photos take 0.6 s instead of 0.4 (2 cores).
+MIN_SIDE = 1024
 MAX_SIDE = 1024
 # The finest scales [px] of ridge_fine, and the share of the strong ridge pixels one polarity
 # must hold for a photo to be treated as one-polarity (on the dev photos, the easy ones,
@@ -95,33 +111,6 @@ LOW_FLOOR = 0.015
 HIGH_MIN = 0.012
 HIGH_REL = 0.5
 SHARP_NOISE = 6.0
-# Those floors were set on photos of MAX_SIDE px and more, whose thin cracks the reduction to
-# the working resolution keeps at full contrast. A photo that is smaller than that was
-# reduced before it came (a web page's or a message's copy of the camera's photo), and a
-# crack that became thinner than a pixel lost contrast with it: in a photo of 768 x 1024
-# reduced to 300 x 400 with cv2.INTER_AREA, the ridge along the rendered cracks fell to 0.45
-# of its value (median; medium dev photo 964516), and most of it fell under the floor. So the
-# floors are multiplied by (long side / MAX_SIDE) ** SMALL_FLOOR_POWER below MAX_SIDE (0.79 at
-# 400 px, 0.89 at 640). Session 33, dev seeds 964509-964538 (benchmarks/photo_sizes.py's
-# photos reduced to 300 x 400 and 480 x 640, 30 a level), within max(1, 15 %) before ->
-# after: easy 1.00 -> 1.00 at both sizes, rings exact 0.73 -> 0.83 and 0.90 -> 0.93; medium
-# 0.80 -> 0.83 and 0.83 -> 0.93, rings 0.60 -> 0.73 and 0.60 -> 0.73; hard 0.10 -> 0.20 and
-# 0.13 -> 0.30. False stars: on the 400 crack-free crops (i = 936-1335) reduced to 400 and
-# 640 px on the long side 10 -> 13 (7 of them crops of a clock's face, hour marks round its
-# hands) and 17 -> 10; on 22 of scikit-image's sample photos at their own size (371-1411
-# px), sharp and blurred by 2 px, 2 -> 2 of 44 ("shepp_logan_phantom" twice -> it and
-# "logo"). A power of 0.5 did as well on the dev photos but made 5 of those 44 stars
-# ("chelsea" and "cat", whose whiskers meet on the muzzle, "clock", "logo" twice); 1 (the
-# contrast that a crack much thinner than a pixel keeps) made 11 crops of the clock stars at
-# 400 px.
-# Held out (benchmarks/photo_sizes.py, seeds 7980000-7980039, 40 a level), at 300 x 400 and
-# 480 x 640 before -> after: rings exact easy 0.725 -> 0.925 and 0.90 -> 0.95, medium 0.35 ->
-# 0.40 and 0.40 -> 0.40, hard 0.075 -> 0.10 and 0.075 -> 0.125; the radial count within
-# max(1, 15 %) easy 1.00 -> 0.975 and 1.00 -> 1.00, medium 0.625 -> 0.70 and 0.75 -> 0.725,
-# hard 0.15 -> 0.20 and 0.275 -> 0.20 (it gained as many photos as it lost: the counts rose,
-# which helped where faint cracks were missed and hurt where clutter was counted too). Photos
-# of MAX_SIDE px and more are analysed as before.
-SMALL_FLOOR_POWER = 0.25
 
 
 @dataclasses.dataclass
@@ -160,15 +149,11 @@ class CrackMap:
         return self.gray.shape
 
 
-def photo_floor(floor: float, long_side: int) -> float:
-    """The crack map's ``floor`` (see :func:`crack_map`) for a photo of ``long_side`` px:
-    lower for a photo smaller than MAX_SIDE, whose thin cracks lost contrast when it was
-    reduced (see SMALL_FLOOR_POWER)."""
-    return floor * min(1.0, long_side / MAX_SIDE) ** SMALL_FLOOR_POWER
-
-
-def working_gray(gray: np.ndarray, *, max_side: int = MAX_SIDE, min_side: int = MIN_SIDE):
+def working_gray(gray: np.ndarray, *, max_side: int = MAX_SIDE, min_side: int | None = None):
     """``gray`` (float32, [0, 1]) brought to the working resolution; returns (image, scale).
+
+    The long side is brought between ``min_side`` (default MIN_SIDE, never above
+    ``max_side``) and ``max_side``.
 
     Reduction by area averaging would wash a 2-px crack of a 12 MP photo down to a third of its
     contrast; adding back the max-pooled top-hat and black-hat residues keeps it whole.
@@ -177,6 +162,7 @@ def working_gray(gray: np.ndarray, *, max_side: int = MAX_SIDE, min_side: int = 
 
     h, w = gray.shape
     long = max(h, w)
+    min_side = min(MIN_SIDE if min_side is None else min_side, max_side)
     if long > max_side:
         scale = max_side / long
         size = (max(2, round(w * scale)), max(2, round(h * scale)))
