@@ -294,10 +294,10 @@ def analyze(
     when ``pixel_scale`` is given). ``max_side``: longest side of the working image [px]
     (default 1024; a smaller photo is enlarged to it, or to MIN_SIDE in
     glassfrac.photo._cracks where that is lower; without it, a photo whose cracks are
-    wide at that resolution is analysed again at a lower one, see WIDE_PX). A quiet photo in which no star was found is analysed
-    again with a lower crack threshold (see FAINT_FLOOR; with ``center`` given, see
-    _given_faint_star). ``keep_debug``
-    keeps the working maps for :func:`write_overlay`.
+    wide at that resolution is analysed again at a lower one, see WIDE_PX). A quiet photo in
+    which no star was found is analysed again with a lower crack threshold (see FAINT_FLOOR;
+    with ``center`` given, see _given_faint_star). ``keep_debug`` keeps the working maps for
+    :func:`write_overlay`.
     """
     t0 = time.perf_counter()
     notes = []
