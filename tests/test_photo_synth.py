@@ -150,3 +150,87 @@ def test_every_scene_loads():
     for name in _SCENES:
         img = _scene(name)
         assert img.ndim == 3 and img.shape[2] == 3 and img.dtype == np.uint8
+
+
+# --- tempered glass: dicing photos with known fragments -------------------------------------
+
+
+@pytest.fixture(scope="module")
+def dicing():
+    from glassfrac.photo.synth import render_dicing
+
+    return render_dicing(seed=11, level="medium", size=(384, 512))
+
+
+def test_dicing_photo_is_reproducible(dicing):
+    from glassfrac.photo.synth import render_dicing
+
+    img, truth = dicing
+    again, truth2 = render_dicing(seed=11, level="medium", size=(384, 512))
+    np.testing.assert_array_equal(img, again)
+    assert truth == truth2
+    other, _ = render_dicing(seed=12, level="medium", size=(384, 512))
+    assert not np.array_equal(img, other)
+    assert img.shape == (384, 512, 3) and img.dtype == np.uint8
+
+
+def test_dicing_truth_is_the_fragments_of_the_pane(dicing):
+    import shapely
+
+    from glassfrac.photo.synth import truth_dicing_count
+
+    img, t = dicing
+    cells = [shapely.Polygon(p) for p in t["fragments_px"]]
+    x, y, w, h = t["pane_xywh_px"]
+    # The fragments tile the pane: no gap, no overlap.
+    assert sum(c.area for c in cells) == pytest.approx(w * h, rel=1e-6)
+    assert shapely.union_all(cells).area == pytest.approx(w * h, rel=1e-6)
+    ppm = t["px_per_mm"]
+    mm2 = np.array([c.area for c in cells]) / ppm**2
+    far = np.array([np.hypot(c.centroid.x - t["center_xy"][0], c.centroid.y - t["center_xy"][1])
+                    for c in cells]) >= 100 * ppm
+    # Away from the impact tempered glass dices into pieces of some tens of mm^2 (EN 12150-1
+    # asks for at least 40 in 50 mm x 50 mm for 4-12 mm glass); near it they are finer.
+    assert 10 < np.median(mm2[far]) < 200
+    assert np.median(mm2[~far]) < np.median(mm2[far])
+    framed = [c for c in cells if min(c.bounds[:2]) > 1 and c.bounds[2] < 511 and c.bounds[3] < 383]
+    assert t["n_fragments"] == len(framed)
+    # The truth's square: the count of the fragments in it, 25 mm inside the pane's edges and
+    # 100 mm from the impact; any other square on the search grid holds no fewer.
+    sx, sy, side, _ = t["dicing_square_xywh_px"]
+    assert side == pytest.approx(50 * ppm)
+    assert t["dicing_count"] == truth_dicing_count(t, t["dicing_square_xywh_px"])
+    assert sx >= x + 25 * ppm - 1e-6 and sx + side <= x + w - 25 * ppm + 1e-6
+    near = np.hypot(np.clip(t["center_xy"][0], sx, sx + side) - t["center_xy"][0],
+                    np.clip(t["center_xy"][1], sy, sy + side) - t["center_xy"][1])
+    assert near >= 100 * ppm - 1e-6
+    for dx, dy in ((5, 0), (0, 5), (-5, 5)):
+        moved = [sx + dx * ppm, sy + dy * ppm, side, side]
+        if (moved[0] >= x + 25 * ppm and moved[0] + side <= x + w - 25 * ppm
+                and moved[1] >= y + 25 * ppm and moved[1] + side <= y + h - 25 * ppm):
+            assert truth_dicing_count(t, moved) >= t["dicing_count"] - 1e-9
+
+
+def test_dicing_count_rule_on_a_known_square(dicing):
+    # A square around one whole fragment and cutting nothing else counts 1 plus halves of the
+    # fragments it cuts: check against shapely directly.
+    import shapely
+
+    from glassfrac.photo.synth import truth_dicing_count
+
+    _, t = dicing
+    cells = [shapely.Polygon(p) for p in t["fragments_px"]]
+    sq = shapely.box(100, 100, 160, 160)
+    whole = sum(1 for c in cells if sq.covers(c))
+    cut = sum(1 for c in cells if sq.intersects(c) and not sq.covers(c)
+              and sq.intersection(c).area > 0)
+    assert truth_dicing_count(t, [100, 100, 60, 60]) == whole + 0.5 * cut
+
+
+def test_dicing_bad_arguments():
+    from glassfrac.photo.synth import render_dicing
+
+    with pytest.raises(GlassfracError, match="level must be one of"):
+        render_dicing(seed=0, level="extreme")
+    with pytest.raises(GlassfracError, match="size must be"):
+        render_dicing(seed=0, size=(32, 512))

@@ -30,7 +30,8 @@ import numpy as np
 from .._errors import GlassfracError
 from ..pattern import Crack, CrackPattern, rectangle
 
-__all__ = ["LEVELS", "render_photo", "handmade_star", "truth_crossings"]
+__all__ = ["LEVELS", "render_photo", "handmade_star", "truth_crossings", "DICING_LEVELS",
+           "render_dicing", "truth_dicing_count"]
 
 # Each level: ranges (lo, hi) drawn uniformly, or fixed values.
 LEVELS: dict[str, dict[str, Any]] = {
@@ -604,3 +605,301 @@ def handmade_star(
             rr = r * (1 + rng.normal(0, 0.01, len(t)))
             cracks.append(Crack("concentric", 0, 0, np.c_[rr * np.cos(t), rr * np.sin(t)]))
     return CrackPattern(rectangle(size, size), np.zeros((1, 2)), cracks, seed=seed)
+
+
+# --- tempered glass: dicing photographs with known fragments --------------------------------
+
+# Each level: ranges (lo, hi) drawn uniformly, or fixed values. ``gaps``: the share of a
+# crack's stretches (4-20 px) followed by a gap of 1.5-4 px (dicing cracks photograph as
+# broken lines); ``polarity``: ``"dark"`` or ``"light"`` cracks, or ``"either"`` (dark on
+# 60% of the photos); ``chips``: flakes
+# missing at crack junctions, per 1000 fragments; ``tint``: the spread of each fragment's own
+# brightness (fragments tilt a little and catch the light differently).
+DICING_LEVELS: dict[str, dict[str, Any]] = {
+    "easy": dict(
+        polarity="dark", contrast=(0.35, 0.55), width=(1.2, 2.0), gaps=0.0, chips=0,
+        tint=(0.0, 0.015), noise=(0.002, 0.006), blur=(0.0, 0.4), jpeg=(90, 95),
+        light=(0.0, 0.1), vignette=(0.0, 0.1), spacing_mm=(3.5, 5.5), aspect=(1.5, 3.0),
+    ),
+    "medium": dict(
+        polarity="either", contrast=(0.22, 0.45), width=(1.0, 1.8), gaps=0.2, chips=40,
+        tint=(0.01, 0.03), noise=(0.005, 0.012), blur=(0.3, 0.7), jpeg=(75, 90),
+        light=(0.1, 0.3), vignette=(0.1, 0.25), spacing_mm=(3.0, 5.0), aspect=(1.5, 3.0),
+    ),
+    "hard": dict(
+        polarity="either", contrast=(0.14, 0.35), width=(0.8, 1.5), gaps=0.4, chips=100,
+        tint=(0.02, 0.05), noise=(0.01, 0.02), blur=(0.5, 0.9), jpeg=(60, 80),
+        light=(0.2, 0.45), vignette=(0.2, 0.4), spacing_mm=(3.0, 5.0), aspect=(1.5, 3.0),
+    ),
+}
+
+# EN 12150-1's counting square and exclusions [mm] (as glassfrac.photo._tempered counts).
+_EN_SQUARE_MM, _EN_IMPACT_MM, _EN_EDGE_MM = 50.0, 100.0, 25.0
+
+
+def _dicing_network(rng, W: float, H: float, imp, spacing: float, aspect: float,
+                    crushed: float, edge: float, dr: float = 1.0) -> list[np.ndarray]:
+    """Crack polylines [mm, x right, y down] of a tempered pane ``W`` x ``H`` broken at
+    ``imp``: a fan of radial cracks that branch to keep about ``spacing`` apart, joined by
+    short transverse cracks about ``aspect`` spacings apart along them (the elongated
+    fragments of the radial fan), finer near the impact and squarer within ``edge`` of the
+    pane's edges, and a crushed zone of radius ``crushed`` cut into small pieces."""
+    ix, iy = float(imp[0]), float(imp[1])
+    corners = np.array([[0, 0], [W, 0], [W, H], [0, H]], float)
+    r_end = float(np.hypot(*(corners - [ix, iy]).T).max()) + 2 * dr
+    lines: list[np.ndarray] = []
+    ring = np.linspace(0, 2 * np.pi, 60)
+    for f in (0.3, 0.65, 1.0):
+        lines.append(np.c_[ix + f * crushed * np.cos(ring), iy + f * crushed * np.sin(ring)])
+    for _ in range(int(3 * crushed)):
+        a, b = rng.uniform(0, 2 * np.pi, 2)
+        p = np.array([ix, iy]) + crushed * math.sqrt(rng.random()) * np.array([math.cos(a),
+                                                                                 math.sin(a)])
+        q = p + rng.uniform(0.2, 0.6) * crushed * np.array([math.cos(b), math.sin(b)])
+        lines.append(np.array([p, q]))
+    n0 = int(rng.integers(10, 20))
+    r = 0.3 * crushed
+    theta = np.sort(rng.uniform(0, 2 * np.pi, n0))  # active radials, in angle order
+    paths = [[(ix + r * math.cos(t), iy + r * math.sin(t))] for t in theta]
+    ids = list(range(n0))  # each active radial's path
+    alive = np.ones(n0, bool)
+    target = np.full(n0, np.nan)  # the angle a new branch steers to
+    last = np.full(n0, -np.inf)  # radius of the last transverse crack from each radial
+    turn = math.tan(math.radians(30)) * dr
+    while r < r_end and alive.any():
+        r += dr
+        steer = np.clip(np.nan_to_num(target - theta), -turn / r, turn / r)
+        new = theta + rng.normal(0, 0.08 * math.sqrt(dr), len(theta)) / r + steer
+        target[np.abs(np.nan_to_num(target - new, nan=1.0)) < 0.2 * dr / r] = np.nan
+        # Radials do not cross: where two come closer than an eighth of the spacing, both
+        # keep their angle.
+        for _ in range(3):
+            gap = np.diff(np.r_[new, new[0] + 2 * np.pi])
+            bad = gap < 0.12 * spacing / r
+            if not bad.any():
+                break
+            fix = bad | np.roll(bad, 1)
+            new[fix] = theta[fix]
+        theta = new
+        pts = np.c_[ix + r * np.cos(theta), iy + r * np.sin(theta)]
+        for k in np.nonzero(alive)[0]:
+            paths[ids[k]].append((float(pts[k, 0]), float(pts[k, 1])))
+        alive &= (pts[:, 0] > -dr) & (pts[:, 0] < W + dr) & (pts[:, 1] > -dr) & (pts[:, 1] < H + dr)
+        near_edge = np.minimum.reduce([pts[:, 0], W - pts[:, 0], pts[:, 1], H - pts[:, 1]])
+        s_loc = spacing * (0.55 + 0.45 * min(1.0, max(0.0, r - crushed) / 80.0))
+        a_loc = 1 + ((aspect - 1) * np.clip(near_edge / edge, 0, 1)
+                     * min(1.0, max(0.0, r - crushed) / 40.0))
+        length = a_loc * s_loc  # fragment length along the radials here
+        nxt = np.roll(np.arange(len(theta)), -1)
+        hit = (alive & alive[nxt] & (r > crushed) & (r - last > 0.35 * length)
+               & (rng.random(len(theta)) < dr / (0.65 * length)))
+        for k in np.nonzero(hit)[0]:
+            # It ends on the two radials' vertices, which noding joins exactly.
+            a, b = pts[k], pts[nxt[k]]
+            lines.append(np.array([a, 0.5 * (a + b) + rng.normal(0, 0.15 * dr, 2), b]))
+        last[hit] = r
+        gap = np.diff(np.r_[theta, theta[0] + 2 * np.pi]) * r
+        wide = np.nonzero(alive & (gap > s_loc * rng.uniform(1.6, 2.4, len(theta))))[0]
+        if len(wide):  # a branch leaves the radial on the wide gap's side, towards its middle
+            pos = wide + 1
+            start, aim = theta[wide] + 0.2 * s_loc / r, theta[wide] + 0.5 * gap[wide] / r
+            theta = np.insert(theta, pos, start)
+            target = np.insert(target, pos, aim)
+            alive = np.insert(alive, pos, True)
+            last = np.insert(last, pos, r)
+            for p, k in sorted(zip(pos, wide), reverse=True):
+                ids.insert(int(p), len(paths))
+                paths.append([(float(pts[k, 0]), float(pts[k, 1]))])
+    lines += [np.array(p) for p in paths if len(p) > 1]
+    return lines
+
+
+def _point_at(pts, cum, at: float) -> np.ndarray:
+    """The point at arc length ``at`` along the polyline ``pts`` (``cum``: its arc lengths)."""
+    return np.array([np.interp(at, cum, pts[:, 0]), np.interp(at, cum, pts[:, 1])])
+
+
+def _dicing_cells(lines, W: float, H: float):
+    """The fragments (shapely Polygons) the crack polylines cut the pane into."""
+    import shapely
+
+    pane = shapely.box(0, 0, W, H)
+    cracks = shapely.multilinestrings([shapely.linestrings(ln) for ln in lines])
+    faces = shapely.get_parts(shapely.polygonize([shapely.unary_union([cracks, pane.boundary])]))
+    return faces[shapely.contains_properly(pane, shapely.point_on_surface(faces))]
+
+
+def _square_counts(cells, squares) -> np.ndarray:
+    """EN 12150-1 count of each square (shapely boxes): fragments wholly inside count 1,
+    fragments the square's edge cuts 1/2."""
+    import shapely
+
+    tree = shapely.STRtree(cells)
+    si, ci = tree.query(squares, predicate="intersects")
+    inter = shapely.intersection(squares[si], cells[ci])
+    real = shapely.area(inter) > 1e-9 * shapely.area(cells[ci])  # not a shared edge only
+    whole = shapely.covers(squares[si], cells[ci])
+    weight = np.where(whole, 1.0, 0.5) * real
+    return np.bincount(si, weights=weight, minlength=len(squares))
+
+
+def truth_dicing_count(truth: dict[str, Any], square_xywh_px) -> float:
+    """EN 12150-1 count (whole fragments 1, cut ones 1/2) of the true fragments of a
+    :func:`render_dicing` photo in the square ``(x, y, side, side)`` [photo px]."""
+    import shapely
+
+    cells = np.array([shapely.Polygon(p) for p in truth["fragments_px"]], dtype=object)
+    x, y, w, h = (float(v) for v in square_xywh_px)
+    return float(_square_counts(cells, np.array([shapely.box(x, y, x + w, y + h)]))[0])
+
+
+def render_dicing(
+    *,
+    seed: int,
+    level: str = "medium",
+    size: tuple[int, int] = (768, 1024),
+    overrides: dict[str, Any] | None = None,
+) -> tuple[np.ndarray, dict[str, Any]]:
+    """A photograph of a broken tempered pane, square-on, and its ground truth.
+
+    The pane (350-600 mm long, a random size) fills most of the frame, over a table; its
+    cracks are a dicing pattern (see :func:`_dicing_network`) drawn as thin lines darker than
+    the glass on a light box, or lighter on a dark one, broken into stretches, with chips,
+    fragments of slightly different brightness, uneven light, blur, noise and JPEG. ``seed``
+    fixes every random choice; ``level`` is one of :data:`DICING_LEVELS`; ``size`` is (rows,
+    cols) [px]. Returns ``(image, truth)``: ``image`` uint8 (rows, cols, 3) RGB; ``truth`` a
+    dict with ``center_xy`` (the impact [px]), ``px_per_mm``, ``pane_xywh_px``,
+    ``fragments_px`` (every fragment's outline [px]), ``n_fragments`` and
+    ``fragment_area_px2`` (p10, median, p90) of the fragments wholly inside the photo,
+    ``dicing_count`` and ``dicing_square_xywh_px`` (EN 12150-1: the 50 mm x 50 mm square with
+    the fewest fragments, 100 mm from the impact and 25 mm from the edges, searched on a
+    5 mm grid; cut fragments count 1/2), ``cracks`` (``"dark"`` or ``"light"``), ``level``,
+    ``seed``, ``size``.
+    """
+    import cv2
+    import shapely
+    import shapely.affinity
+
+    if level not in DICING_LEVELS:
+        raise GlassfracError(f"level must be one of {list(DICING_LEVELS)}, got {level!r}")
+    if len(size) != 2 or min(size) < 64:
+        raise GlassfracError(f"size must be (rows, cols) of at least 64 px each, got {size!r}")
+    cfg = dict(DICING_LEVELS[level])
+    cfg.update(overrides or {})
+    rng = np.random.default_rng(seed)
+    h, w = int(size[0]), int(size[1])
+
+    # --- the pane and its fragments [mm], then pixels ------------------------------------
+    long_mm = rng.uniform(350, 600)
+    short_mm = long_mm * rng.uniform(0.6, 0.8)
+    W, H = (long_mm, short_mm) if w >= h else (short_mm, long_mm)
+    margin = rng.uniform(0.03, 0.1)
+    ppm = min(w * (1 - 2 * margin) / W, h * (1 - 2 * margin) / H)  # px per mm
+    ox = (w - W * ppm) * rng.uniform(0.3, 0.7)
+    oy = (h - H * ppm) * rng.uniform(0.3, 0.7)
+    imp = np.array([W * rng.uniform(0.4, 0.6), H * rng.uniform(0.4, 0.6)])
+    spacing = _uniform(rng, cfg["spacing_mm"])
+    lines = _dicing_network(rng, W, H, imp, spacing, _uniform(rng, cfg["aspect"]),
+                            rng.uniform(8, 20), rng.uniform(25, 50))
+    cells = _dicing_cells(lines, W, H)
+    cells_px = np.array([shapely.affinity.affine_transform(c, [ppm, 0, 0, ppm, ox, oy])
+                         for c in cells], dtype=object)
+
+    # --- the glass over a light box or a dark cloth, on a table ---------------------------
+    dark_cracks = cfg["polarity"] == "dark" or (cfg["polarity"] == "either"
+                                                and rng.random() < 0.6)
+    base = rng.uniform(0.7, 0.92) if dark_cracks else rng.uniform(0.08, 0.3)
+    table = rng.uniform(0.3, 0.6)
+    img = np.full((h, w), table, np.float32)
+    pane_px = np.round(np.array([ox, oy, ox + W * ppm, oy + H * ppm]) * 16).astype(np.int32)
+    tint = np.zeros((h, w), np.float32)
+    spread = _uniform(rng, cfg["tint"])
+    values = base + rng.normal(0, spread, len(cells_px))
+    for poly, v in zip(cells_px, values):
+        cv2.fillPoly(tint, [np.round(np.asarray(poly.exterior.coords) * 16).astype(np.int32)],
+                     float(v), cv2.LINE_8, shift=4)
+    inside = np.zeros((h, w), np.uint8)
+    cv2.rectangle(inside, tuple(pane_px[:2]), tuple(pane_px[2:]), 1, -1, cv2.LINE_8, shift=4)
+    img = np.where(inside > 0, tint, img)
+
+    # --- cracks: broken thin lines, and chips at their junctions -------------------------
+    layer = np.zeros((h, w), np.uint8)
+    for ln in lines:
+        pts = (ln * ppm + [ox, oy]) * 16
+        width = _uniform(rng, cfg["width"]) * rng.uniform(0.8, 1.2)
+        thick = min(range(1, 16), key=lambda t: abs(_stroke_width(t) - width))
+        amp = rng.uniform(0.6, 1.0) * min(1.0, width / _stroke_width(1))
+        # Stretches 4-20 px long, a gap of 1.5-4 px after a share ``gaps`` of them: the crack
+        # is still there, broken, as a fragment outline photographs.
+        cum = np.r_[0.0, np.cumsum(np.hypot(*np.diff(pts, axis=0).T))] / 16
+        at = 0.0
+        while at < cum[-1]:
+            stop = min(cum[-1], at + rng.uniform(4, 20))
+            inner = (cum > at) & (cum < stop)
+            piece = np.vstack([_point_at(pts, cum, at), pts[inner], _point_at(pts, cum, stop)])
+            cv2.polylines(layer, [np.round(piece).astype(np.int32)], False, int(255 * amp),
+                          thick, cv2.LINE_AA, shift=4)
+            at = stop + (rng.uniform(1.5, 4) if rng.random() < cfg["gaps"] else 0.0)
+    n_chips = int(cfg["chips"] * len(cells_px) / 1000)
+    corners = np.concatenate([ln[[0, -1]] for ln in lines]) * ppm + [ox, oy]
+    for _ in range(n_chips):
+        c = corners[rng.integers(len(corners))]
+        poly = c + rng.normal(0, rng.uniform(0.5, 1.5) * spacing * ppm / 4,
+                              (int(rng.integers(3, 6)), 2))
+        cv2.fillConvexPoly(layer, np.round(poly * 16).astype(np.int32), int(rng.uniform(120, 255)),
+                           cv2.LINE_AA, shift=4)
+    crack = layer.astype(np.float32) / 255.0 * (inside > 0)
+    contrast = _uniform(rng, cfg["contrast"])
+    img = img - contrast * crack if dark_cracks else img + contrast * crack
+
+    # --- light and the camera -------------------------------------------------------------
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    light = _uniform(rng, cfg["light"])
+    ang = rng.uniform(0, 2 * np.pi)
+    img = img * (1 + light * ((xx - w / 2) * np.cos(ang) + (yy - h / 2) * np.sin(ang)) / max(h, w))
+    vig = _uniform(rng, cfg["vignette"])
+    img = img * (1 - vig * (np.hypot(xx - w / 2, yy - h / 2) / math.hypot(w / 2, h / 2)) ** 2)
+    rgb = img[..., None] * rng.uniform(0.9, 1.0, 3).astype(np.float32)
+    sb = _uniform(rng, cfg["blur"]) * min(h, w) / 768
+    if sb > 0.2:
+        rgb = cv2.GaussianBlur(rgb, (0, 0), sb)
+    rgb = rgb + rng.normal(0, _uniform(rng, cfg["noise"]), rgb.shape).astype(np.float32)
+    out = np.clip(rgb * 255 + 0.5, 0, 255).astype(np.uint8)
+    q = int(_uniform(rng, cfg["jpeg"]))
+    _, enc = cv2.imencode(".jpg", cv2.cvtColor(out, cv2.COLOR_RGB2BGR),
+                          [cv2.IMWRITE_JPEG_QUALITY, q])
+    out = cv2.cvtColor(cv2.imdecode(enc, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+
+    # --- truth ----------------------------------------------------------------------------
+    b = shapely.bounds(cells_px)
+    framed = (b[:, 0] > 1) & (b[:, 1] > 1) & (b[:, 2] < w - 1) & (b[:, 3] < h - 1)
+    areas = shapely.area(cells_px[framed])
+    side = _EN_SQUARE_MM
+    xs = np.arange(_EN_EDGE_MM, W - _EN_EDGE_MM - side + 1e-9, side / 10)
+    ys = np.arange(_EN_EDGE_MM, H - _EN_EDGE_MM - side + 1e-9, side / 10)
+    gx, gy = (a.ravel() for a in np.meshgrid(xs, ys))
+    near = np.hypot(np.clip(imp[0], gx, gx + side) - imp[0],
+                    np.clip(imp[1], gy, gy + side) - imp[1])
+    gx, gy = gx[near >= _EN_IMPACT_MM], gy[near >= _EN_IMPACT_MM]
+    dicing, square = None, None
+    if len(gx):
+        counts = _square_counts(cells, shapely.box(gx, gy, gx + side, gy + side))
+        k = int(np.argmin(counts))
+        dicing = float(counts[k])
+        square = [float(ox + gx[k] * ppm), float(oy + gy[k] * ppm), side * ppm, side * ppm]
+    q10, q50, q90 = np.percentile(areas, [10, 50, 90]) if len(areas) else (0.0, 0.0, 0.0)
+    truth = {
+        "center_xy": [float(ox + imp[0] * ppm), float(oy + imp[1] * ppm)],
+        "px_per_mm": float(ppm),
+        "pane_xywh_px": [float(ox), float(oy), float(W * ppm), float(H * ppm)],
+        "fragments_px": [np.asarray(c.exterior.coords).tolist() for c in cells_px],
+        "n_fragments": int(framed.sum()),
+        "fragment_area_px2": {"p10": float(q10), "median": float(q50), "p90": float(q90)},
+        "dicing_count": dicing,
+        "dicing_square_xywh_px": square,
+        "cracks": "dark" if dark_cracks else "light",
+        "level": level,
+        "seed": int(seed),
+        "size": [h, w],
+    }
+    return out, truth

@@ -1,0 +1,124 @@
+"""Tempered glass: fragment counts on rendered dicing photographs with known fragments.
+
+Each of ``--photos`` seeds is rendered by glassfrac.photo.synth.render_dicing at each level
+(a square-on photo of a broken tempered pane whose fragments are known) and analysed as
+``glassfrac analyze --px-per-mm`` does, with the impact found by the analysis. Reported per
+level: the EN 12150-1 count (the 50 mm x 50 mm square with the fewest fragments) against the
+true one (the same rule on the true fragments, searched on a 5 mm grid): its median relative
+error, the share within 10% and 20%, and how often both agree on the 4-12 mm pass mark (40);
+in the square the analysis chose, its count against the true count there (segmentation apart
+from the search); the fragment count and median area over the photo against the truth
+(fragments wholly inside the photo); the impact error; seconds per photo. Writes
+benchmarks/results/photo_dicing.json.
+
+    .venv/bin/python benchmarks/photo_dicing.py [--photos 30] [--seed0 7990100] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing
+import time
+
+import numpy as np
+
+from _util import write_results
+
+# Dev seeds 964621-964675 were used while building the renderer and the analysis's fragment
+# segmentation; 7990000-7990029 were run on an earlier version of the renderer (coarser
+# fragments, whole stretches of crack left out); 7990100 on were first run as it stands.
+SEED0 = 7_990_100
+LEVELS = ("easy", "medium", "hard")
+PASS_MARK = 40  # EN 12150-1 minimum for 4-12 mm glass
+
+
+def _one(job):
+    from glassfrac.photo import analyze
+    from glassfrac.photo.synth import render_dicing, truth_dicing_count
+
+    seed, level = job
+    img, truth = render_dicing(seed=seed, level=level)
+    t = time.perf_counter()
+    m = analyze(img, pixel_scale=truth["px_per_mm"] * 1000.0)
+    seconds = time.perf_counter() - t
+    dicing = m.dicing or {}
+    frag = m.fragments or {}
+    square = dicing.get("square_xywh_px")
+    rec = {
+        "seed": seed, "level": level, "seconds": seconds, "cracks": truth["cracks"],
+        "px_per_mm": truth["px_per_mm"],
+        "truth_count": truth["dicing_count"], "count": dicing.get("count"),
+        "truth_in_square": truth_dicing_count(truth, square) if square else None,
+        "truth_fragments": truth["n_fragments"], "fragments": frag.get("count"),
+        "truth_area_median": truth["fragment_area_px2"]["median"],
+        "area_median": (frag.get("area_px2") or {}).get("median"),
+        "center_error_px": None if m.center_xy is None else float(
+            np.hypot(*np.subtract(m.center_xy, truth["center_xy"]))),
+    }
+    return rec
+
+
+def _ratio(a, b):
+    return None if a is None or b in (None, 0) else a / b
+
+
+def _median(values):
+    values = [v for v in values if v is not None]
+    return float(np.median(values)) if values else None
+
+
+def summarize(records, level):
+    rs = [r for r in records if r["level"] == level]
+    counted = [r for r in rs if r["count"] is not None and r["truth_count"]]
+    rel = [abs(r["count"] - r["truth_count"]) / r["truth_count"] for r in counted]
+    return {
+        "photos": len(rs),
+        "counted": len(counted),
+        "count_error_median": _median(rel),
+        "count_ratio_median": _median(_ratio(r["count"], r["truth_count"]) for r in counted),
+        "within_10pct": float(np.mean([e <= 0.10 for e in rel])) if rel else 0.0,
+        "within_20pct": float(np.mean([e <= 0.20 for e in rel])) if rel else 0.0,
+        "pass_mark_agrees": float(np.mean([(r["count"] >= PASS_MARK)
+                                           == (r["truth_count"] >= PASS_MARK)
+                                           for r in counted])) if counted else 0.0,
+        "truth_pass_share": float(np.mean([r["truth_count"] >= PASS_MARK for r in counted]))
+        if counted else 0.0,
+        "in_square_ratio_median": _median(_ratio(r["count"], r["truth_in_square"])
+                                          for r in counted),
+        "fragments_ratio_median": _median(_ratio(r["fragments"], r["truth_fragments"]) for r in rs),
+        "area_ratio_median": _median(_ratio(r["area_median"], r["truth_area_median"]) for r in rs),
+        "center_error_px_median": _median(r["center_error_px"] for r in rs),
+        "seconds_median": _median(r["seconds"] for r in rs),
+    }
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--photos", type=int, default=30)
+    ap.add_argument("--seed0", type=int, default=SEED0)
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    jobs = [(args.seed0 + i, lv) for i in range(args.photos) for lv in LEVELS]
+    t0 = time.time()
+    with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
+        records = pool.map(_one, jobs, chunksize=1)
+    summary = {lv: summarize(records, lv) for lv in LEVELS}
+    fmt = lambda v: "-" if v is None else f"{v:.3f}"  # noqa: E731
+    for lv, s in summary.items():
+        print(f"{lv:6s}: EN count error {fmt(s['count_error_median'])} (ratio "
+              f"{fmt(s['count_ratio_median'])}), within 10% {s['within_10pct']:.3f}, 20% "
+              f"{s['within_20pct']:.3f}, pass mark agrees {s['pass_mark_agrees']:.3f} "
+              f"({s['counted']}/{s['photos']} counted); in its square "
+              f"{fmt(s['in_square_ratio_median'])}; "
+              f"fragments {fmt(s['fragments_ratio_median'])}, median area "
+              f"{fmt(s['area_ratio_median'])}; impact {fmt(s['center_error_px_median'])} px; "
+              f"{fmt(s['seconds_median'])} s")
+    name = "photo_dicing" if args.seed0 == SEED0 else f"photo_dicing-seed{args.seed0}"
+    path = write_results(name, {"seed0": args.seed0, "photos": args.photos,
+                                "seconds": round(time.time() - t0), "summary": summary,
+                                "records": records})
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
