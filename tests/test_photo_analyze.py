@@ -550,6 +550,27 @@ def test_dicing_square_stays_on_the_fragmented_glass():
     assert m.dicing["count"] >= 10
 
 
+@pytest.mark.parametrize("cracks", ["dark", "light"])
+def test_dicing_count_of_a_rendered_tempered_pane(cracks):
+    """A rendered tempered pane with known fragments (synth.render_dicing), its cracks darker
+    than the glass on a light box or lighter on a dark cloth, the impact not given: the
+    square counted lies 100 mm from the impact the analysis found (EN 12150-1), the count in
+    it is near the true count there, and the count near the true fewest-fragments count."""
+    from glassfrac.photo.synth import render_dicing, truth_dicing_count
+
+    img, t = render_dicing(seed=964662, level="medium", overrides={"polarity": cracks})
+    assert t["cracks"] == cracks
+    m = analyze(img, pixel_scale=t["px_per_mm"] * 1000.0)
+    x, y, side, _ = m.dicing["square_xywh_px"]
+    cx, cy = t["center_xy"]
+    near = np.hypot(np.clip(cx, x, x + side) - cx, np.clip(cy, y, y + side) - cy)
+    assert near >= 100 * t["px_per_mm"] - 5
+    there = truth_dicing_count(t, m.dicing["square_xywh_px"])
+    assert m.dicing["count"] == pytest.approx(there, rel=0.25)
+    assert m.dicing["count"] == pytest.approx(t["dicing_count"], rel=0.3)
+    assert m.fragments["count"] == pytest.approx(t["n_fragments"], rel=0.4)
+
+
 def test_faint_cracks_locate_the_impact_among_strong_scene_lines():
     """Twelve faint cracks (a 1-px line 16 % darker, blurred: below the high threshold that
     seeds the crack mask) and ten strong straight scene lines that do not meet at the impact.

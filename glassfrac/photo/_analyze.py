@@ -235,6 +235,7 @@ class Measurement:
     debug: Any = dataclasses.field(default=None, repr=False, compare=False)
     # The working-resolution crack map while analyze decides on a second resolution.
     _crack_map: Any = dataclasses.field(default=None, repr=False, compare=False)
+    _fragments_wanted: bool = dataclasses.field(default=False, repr=False, compare=False)
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON record of ``glassfrac analyze --json``."""
@@ -491,10 +492,9 @@ def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug
     if fraction < 2e-4:
         m.reason = "no cracks found: the crack map is empty (a crack-free or blurred photo?)"
         return _done(m, t0)
-    if tempered or (tempered is None and pixel_scale is not None):
-        from ._tempered import fragment_stats
-
-        m.fragments, m.dicing = fragment_stats(cm, pixel_scale=pixel_scale, center=center)
+    # Fragments are measured when the analysis is done (see _done), once the impact is known:
+    # EN 12150-1 keeps its 100 mm round it out of the dicing count.
+    m._fragments_wanted = bool(tempered or (tempered is None and pixel_scale is not None))
     others = []  # other impacts' centres (see SECOND_PROMINENCE)
     if center is None:
         c = find_center(cm.crests, cm.ux, cm.uy, support_from=cm.skeleton)
@@ -708,6 +708,19 @@ def _widest_visible_gap(counts, center, shape) -> float:
 
 
 def _done(m: Measurement, t0: float) -> Measurement:
+    if m._fragments_wanted and m._crack_map is not None:
+        from ._tempered import fragment_stats
+
+        m._fragments_wanted = False
+        # The impact: the one found, or the one given; a centre turned down is no impact.
+        impact = m.center_xy if (m.found or m.center_given) else None
+        m.fragments, m.dicing = fragment_stats(m._crack_map, pixel_scale=m.pixel_scale,
+                                               center=impact)
+        if m.dicing is not None and m.dicing.get("count") is not None and impact is None:
+            m.warnings.append(
+                "the impact was not located, so the dicing count's square may lie within "
+                "100 mm of it (EN 12150-1 keeps that zone out): give --center X,Y"
+            )
     if not m.found:
         if m.center_xy is not None:
             # A centre turned down: what was measured around it goes under ``tried``, so that

@@ -1,10 +1,13 @@
 """Tempered glass: fragments between the cracks, their sizes, and the EN 12150-1 dicing count.
 
-Fragments are the connected regions of pixels that are neither on the crack map nor on a
-local dark-line threshold, after gaps in the crack lines are closed along four directions
-(4-connected, so a diagonal gap in a
-crack line does not merge two fragments), excluding those that touch the photo's border (the
-background around the pane, or fragments cut by the frame). EN 12150-1 (fragmentation test,
+Fragments are the connected regions of pixels (4-connected, so a diagonal gap in a crack line
+does not merge two fragments) that are neither on the crack map nor on a local line threshold
+(dark lines, or light ones where most of the crack map is light), after short gaps in the
+crack lines are closed along each line's own direction and the regions are cut where two
+fragments meet through a neck (a watershed of the distance to the cracks); those that touch
+the photo's border (the background around the pane, or fragments cut by the frame) are left
+out. Checked against rendered dicing photos with known fragments
+(``benchmarks/photo_dicing.py``). EN 12150-1 (fragmentation test,
 clause 8) counts the fragments in the 50 mm x 50 mm square with the fewest of them, outside a
 100 mm radius around the impact and a 25 mm band along the edges; fragments cut by the square's
 edge count as halves. Only squares on the fragmented glass are searched (GLASS_COVER of them
@@ -26,6 +29,8 @@ IMPACT_EXCLUSION_M = 0.100  # radius kept out around the impact [m]
 EDGE_EXCLUSION_M = 0.025  # band kept out along the pane's edge [m]
 GLASS_COVER = 0.98  # share of a counting square that must be fragmented glass
 GLASS_DENSITY = 0.3  # crack density of glass, against its median on the cracked part
+CLOSE_LENGTH = 5  # gaps in a crack line closed along it [working px]
+NECK_DEPTH = 1.0  # two fragments meeting through a neck this much narrower are cut [working px]
 
 
 def fragment_stats(cm, *, pixel_scale: float | None = None, center=None):
@@ -34,21 +39,32 @@ def fragment_stats(cm, *, pixel_scale: float | None = None, center=None):
     import cv2
 
     s = cm.scale
-    # Dicing cracks are faint dark hairlines packed a few pixels apart: a local dark-line
-    # threshold closes fragment outlines far better than the ridge map made for star cracks.
+    # Dicing cracks are faint hairlines packed a few pixels apart: a local line threshold
+    # closes fragment outlines far better than the ridge map made for star cracks, whose mask
+    # is as wide as its filters and would fill the narrow fragments (only its centre lines are
+    # added).
     g8 = (cm.gray * 255).astype(np.uint8)
     block = max(15, int(0.02 * max(g8.shape))) | 1
-    dark = cv2.adaptiveThreshold(g8, 1, cv2.ADAPTIVE_THRESH_GAUSSIAN_C, cv2.THRESH_BINARY_INV,
-                                 block, 4)
-    crack = np.maximum(dark, cm.mask.astype(np.uint8))
+    # Against a dark background the cracks are light lines: the threshold follows the polarity
+    # most of the crack map has.
+    on = cm.polarity[cm.mask]
+    light = bool(on.size) and float((on > 0).mean()) > 0.5
+    lines = cv2.adaptiveThreshold(g8, 1, cv2.ADAPTIVE_THRESH_GAUSSIAN_C,
+                                  cv2.THRESH_BINARY if light else cv2.THRESH_BINARY_INV,
+                                  block, -4 if light else 4)
+    crack = np.maximum(lines, cm.skeleton.astype(np.uint8))
     # Dicing cracks photograph as broken lines: a gap of a pixel or two would merge two
-    # fragments, so gaps are closed along the four line directions before labelling (a plain
-    # square closing would also fill the small fragments themselves).
+    # fragments. Each crack pixel's gaps are closed along its own direction only (of four),
+    # so that two parallel cracks a few pixels apart are not closed across: that would fill
+    # the narrow fragment between them.
+    along = np.round((np.degrees(np.arctan2(cm.uy, cm.ux)) % 180.0) / 45.0).astype(int) % 4
     closed = crack.copy()
-    for k in _line_kernels(5):
-        closed = np.maximum(closed, cv2.morphologyEx(crack, cv2.MORPH_CLOSE, k))
-    crack = closed
-    n, labels, stats, cents = cv2.connectedComponentsWithStats(1 - crack, connectivity=4)
+    for d, k in zip((0, 2, 1, 3), _line_kernels(CLOSE_LENGTH)):  # x, y, down-right, down-left
+        closed = np.maximum(closed, cv2.morphologyEx(crack & (along == d).astype(np.uint8),
+                                                     cv2.MORPH_CLOSE, k))
+    # A longer gap leaves two fragments joined by a neck: cut there.
+    free = _split_necks(1 - closed, NECK_DEPTH)
+    n, labels, stats, cents = cv2.connectedComponentsWithStats(free, connectivity=4)
     h, w = labels.shape
     x0, y0 = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_TOP]
     x1 = x0 + stats[:, cv2.CC_STAT_WIDTH]
@@ -57,6 +73,14 @@ def fragment_stats(cm, *, pixel_scale: float | None = None, center=None):
     inner = (x0 > 0) & (y0 > 0) & (x1 < w) & (y1 < h)
     # Below ~3x3 px a "fragment" is a gap between two crack pixels, not glass.
     inner &= area >= 9
+    # A fragment lies among cracks: a region cut out of the bare background around the pane
+    # (the table, the light box) has hardly any near it.
+    k = max(15, int(0.03 * max(h, w))) | 1
+    near = cv2.blur(closed.astype(np.float32), (k, k))
+    typical = float(np.median(near[closed > 0])) if closed.any() else 0.0
+    cxi = np.clip(np.round(cents[:, 0]).astype(int), 0, w - 1)
+    cyi = np.clip(np.round(cents[:, 1]).astype(int), 0, h - 1)
+    inner &= near[cyi, cxi] >= GLASS_DENSITY * typical
     inner[0] = False
     areas_px = area[inner] / (s * s)  # back to photo pixels
     frag: dict[str, Any] = {"count": int(inner.sum())}
@@ -73,7 +97,31 @@ def fragment_stats(cm, *, pixel_scale: float | None = None, center=None):
     if not pixel_scale:
         return frag, None
     return frag, _dicing(labels, inner, cents, (x0, y0, x1, y1), pixel_scale * s, center, s,
-                         crack)
+                         closed)
+
+
+def _split_necks(free, depth: float):
+    """``free`` (1 off the cracks) with watershed lines cut where two fragments meet through a
+    gap in the crack line between them: a neck whose distance to the cracks is ``depth`` [px]
+    or more below both fragments' own (h-maxima markers on the distance transform)."""
+    import cv2
+    from skimage.morphology import h_maxima
+    from skimage.segmentation import watershed
+
+    _, lab = cv2.connectedComponents(free, connectivity=4)
+    off = free > 0
+    dist = cv2.distanceTransform(off.astype(np.uint8), cv2.DIST_L2, 3)
+    peaks = h_maxima(dist, depth).astype(np.uint8)
+    # A region too thin for a peak that deep keeps one marker, at its widest point.
+    missing = np.setdiff1d(np.unique(lab[off]), np.unique(lab[peaks > 0]))
+    if len(missing):
+        from scipy.ndimage import maximum_position
+
+        for y, x in maximum_position(dist, lab, missing):
+            peaks[y, x] = 1
+    _, markers = cv2.connectedComponents(peaks, connectivity=8)
+    ws = watershed(-dist, markers, mask=off, watershed_line=True)
+    return (free & (ws > 0)).astype(np.uint8)
 
 
 def _line_kernels(n: int) -> list[np.ndarray]:
