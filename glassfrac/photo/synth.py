@@ -29,6 +29,7 @@ import numpy as np
 
 from .._errors import GlassfracError
 from ..pattern import Crack, CrackPattern, rectangle
+from ._tempered import EDGE_EXCLUSION_M, IMPACT_EXCLUSION_M, SQUARE_M
 
 __all__ = ["LEVELS", "render_photo", "handmade_star", "truth_crossings", "DICING_LEVELS",
            "render_dicing", "truth_dicing_count"]
@@ -612,9 +613,10 @@ def handmade_star(
 # Each level: ranges (lo, hi) drawn uniformly, or fixed values. ``gaps``: the share of a
 # crack's stretches (4-20 px) followed by a gap of 1.5-4 px (dicing cracks photograph as
 # broken lines); ``polarity``: ``"dark"`` or ``"light"`` cracks, or ``"either"`` (dark on
-# 60% of the photos); ``chips``: flakes
-# missing at crack junctions, per 1000 fragments; ``tint``: the spread of each fragment's own
-# brightness (fragments tilt a little and catch the light differently).
+# 60% of the photos); ``chips``: flakes missing at crack junctions, per 1000 fragments;
+# ``tint``: the spread of each fragment's own brightness (fragments tilt a little and catch
+# the light differently); ``spacing_mm``: of the radial cracks; ``aspect``: fragment length
+# along them over that spacing.
 DICING_LEVELS: dict[str, dict[str, Any]] = {
     "easy": dict(
         polarity="dark", contrast=(0.35, 0.55), width=(1.2, 2.0), gaps=0.0, chips=0,
@@ -633,8 +635,9 @@ DICING_LEVELS: dict[str, dict[str, Any]] = {
     ),
 }
 
-# EN 12150-1's counting square and exclusions [mm] (as glassfrac.photo._tempered counts).
-_EN_SQUARE_MM, _EN_IMPACT_MM, _EN_EDGE_MM = 50.0, 100.0, 25.0
+# EN 12150-1's counting square and exclusions [mm], as the analysis counts them.
+_EN_SQUARE_MM, _EN_IMPACT_MM, _EN_EDGE_MM = (1e3 * v for v in (SQUARE_M, IMPACT_EXCLUSION_M,
+                                                               EDGE_EXCLUSION_M))
 
 
 def _dicing_network(rng, W: float, H: float, imp, spacing: float, aspect: float,
