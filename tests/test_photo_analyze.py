@@ -548,6 +548,12 @@ def test_dicing_square_stays_on_the_fragmented_glass():
     overlap = max(0, min(x + w, 560) - max(x, 380)) * max(0, min(y + h, 330) - max(y, 150))
     assert overlap < 0.15 * w * h
     assert m.dicing["count"] >= 10
+    assert not any("impact was not located" in msg for msg in m.warnings)
+    # A grid has no impact to find: the count is still made, and says the 100 mm round the
+    # impact could not be kept out of it.
+    m = analyze(img, pixel_scale=1000.0)
+    assert not m.found and m.dicing["count"] >= 10
+    assert any("impact was not located" in msg and "--center" in msg for msg in m.warnings)
 
 
 @pytest.mark.parametrize("cracks", ["dark", "light"])
