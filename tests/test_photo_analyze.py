@@ -556,6 +556,36 @@ def test_dicing_square_stays_on_the_fragmented_glass():
     assert any("impact was not located" in msg and "--center" in msg for msg in m.warnings)
 
 
+def test_fragments_are_cut_at_necks_only():
+    # A long fragment of constant width at a slant stays whole (its distance ridge wobbles a
+    # pixel as it crosses the grid); two fragments met through a gap in the crack between
+    # them are cut apart at the neck.
+    import cv2
+
+    from glassfrac.photo._tempered import _split_necks
+
+    def regions(free):
+        return cv2.connectedComponents(_split_necks(free), connectivity=4)[0] - 1
+
+    strip = np.zeros((60, 200), np.uint8)
+    cv2.line(strip, (10, 20), (190, 35), 1, 8)
+    assert regions(strip) == 1
+    pair = np.zeros((60, 200), np.uint8)
+    cv2.rectangle(pair, (20, 15), (80, 45), 1, -1)
+    cv2.rectangle(pair, (84, 15), (150, 45), 1, -1)
+    cv2.rectangle(pair, (80, 27), (84, 31), 1, -1)  # the gap: a 5 px neck between 31 px sides
+    assert regions(pair) == 2
+    # A fragment narrowing gently (a wedge) is not cut.
+    wedge = np.zeros((60, 200), np.uint8)
+    cv2.fillPoly(wedge, [np.array([[10, 10], [190, 22], [190, 38], [10, 50]], np.int32)], 1)
+    assert regions(wedge) == 1
+    # A sliver a pixel wide touching a fragment only at a corner is kept, not dropped.
+    corner = np.zeros((60, 200), np.uint8)
+    cv2.rectangle(corner, (20, 15), (80, 45), 1, -1)
+    corner[46, 81:120] = 1
+    assert regions(corner) == 2
+
+
 @pytest.mark.parametrize("cracks", ["dark", "light"])
 def test_dicing_count_of_a_rendered_tempered_pane(cracks):
     """A rendered tempered pane with known fragments (synth.render_dicing), its cracks darker

@@ -30,7 +30,10 @@ EDGE_EXCLUSION_M = 0.025  # band kept out along the pane's edge [m]
 GLASS_COVER = 0.98  # share of a counting square that must be fragmented glass
 GLASS_DENSITY = 0.3  # crack density of glass, against its median on the cracked part
 CLOSE_LENGTH = 5  # gaps in a crack line closed along it [working px]
-NECK_DEPTH = 1.0  # two fragments meeting through a neck this much narrower are cut [working px]
+# Two fragments meeting through a neck are cut apart where the neck's distance to the cracks,
+# plus NECK_SOFT, is under NECK_RATIO of the narrower one's (the same share at every scale).
+NECK_RATIO = 0.75
+NECK_SOFT = 0.5  # [working px]: keeps the ratio sensible on fragments a few pixels wide
 
 
 def fragment_stats(cm, *, pixel_scale: float | None = None, center=None):
@@ -63,7 +66,7 @@ def fragment_stats(cm, *, pixel_scale: float | None = None, center=None):
         closed = np.maximum(closed, cv2.morphologyEx(crack & (along == d).astype(np.uint8),
                                                      cv2.MORPH_CLOSE, k))
     # A longer gap leaves two fragments joined by a neck: cut there.
-    free = _split_necks(1 - closed, NECK_DEPTH)
+    free = _split_necks(1 - closed)
     n, labels, stats, cents = cv2.connectedComponentsWithStats(free, connectivity=4)
     h, w = labels.shape
     x0, y0 = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_TOP]
@@ -100,26 +103,32 @@ def fragment_stats(cm, *, pixel_scale: float | None = None, center=None):
                          closed)
 
 
-def _split_necks(free, depth: float):
+def _split_necks(free):
     """``free`` (1 off the cracks) with watershed lines cut where two fragments meet through a
-    gap in the crack line between them: a neck whose distance to the cracks is ``depth`` [px]
-    or more below both fragments' own (h-maxima markers on the distance transform)."""
+    gap in the crack line between them: a neck narrower than NECK_RATIO of both fragments'
+    own width (their distance to the cracks, each plus NECK_SOFT).
+
+    The markers are the regional maxima of the log distance reconstructed from itself less
+    log(1 / NECK_RATIO) (h-maxima as Grimaud and Vachier define them): one marker for each
+    fragment whose width does not fall by that share. scikit-image's ``h_maxima`` marks the
+    separate tops along one ridge instead: on a strip of constant width drawn at a slant it
+    gives 16 markers, and a long fragment was cut into slivers (rendered dicing counts ran
+    20% high in the squares with the largest fragments)."""
     import cv2
-    from skimage.morphology import h_maxima
+    from skimage.morphology import local_maxima, reconstruction
     from skimage.segmentation import watershed
 
-    _, lab = cv2.connectedComponents(free, connectivity=4)
     off = free > 0
     dist = cv2.distanceTransform(off.astype(np.uint8), cv2.DIST_L2, 3)
-    peaks = h_maxima(dist, depth).astype(np.uint8)
-    # A region too thin for a peak that deep keeps one marker, at its widest point.
-    missing = np.setdiff1d(np.unique(lab[off]), np.unique(lab[peaks > 0]))
-    if len(missing):
-        from scipy.ndimage import maximum_position
-
-        for y, x in maximum_position(dist, lab, missing):
-            peaks[y, x] = 1
-    _, markers = cv2.connectedComponents(peaks, connectivity=8)
+    # 4-connected throughout, as the regions are: every region keeps a marker, its
+    # reconstruction staying above the cracks' log(NECK_SOFT) (8-connected, a sliver touching
+    # another fragment at a corner shared its plateau and lost its marker, and was dropped).
+    width = np.log(dist.astype(np.float64) + NECK_SOFT)
+    cross = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], bool)
+    kept = reconstruction(width - math.log(1.0 / NECK_RATIO), width, method="dilation",
+                          footprint=cross)
+    peaks = (local_maxima(kept, connectivity=1) & off).astype(np.uint8)
+    _, markers = cv2.connectedComponents(peaks, connectivity=4)
     ws = watershed(-dist, markers, mask=off, watershed_line=True)
     return (free & (ws > 0)).astype(np.uint8)
 
@@ -155,9 +164,7 @@ def _dicing(labels, inner, cents, boxes, px_per_m, center, s, crack) -> dict[str
     # Glass: where the cracks are dense, their share over half a square at least GLASS_DENSITY
     # of its typical (median) value on the cracked part of the photo. A square must lie on it:
     # over the background or a bare part of the photo it would find "no fragments" and win
-    # the fewest-fragments search. (On the five real tempered photos of the reference data the
-    # count stays at 0.5 to 3 at 1 px/mm: there the fragments of the dense radial fan merge
-    # into slivers, a segmentation problem this does not address.)
+    # the fewest-fragments search.
     k = max(3, int(side / 2)) | 1
     density = cv2.blur(crack.astype(np.float32), (k, k))
     typical = float(np.median(density[density > 0])) if (density > 0).any() else 0.0
