@@ -27,7 +27,8 @@ from _util import write_results
 # Dev seeds 964621-964675 were used while building the renderer and the analysis's fragment
 # segmentation; 7990000-7990029 were run on an earlier version of the renderer (coarser
 # fragments, whole stretches of crack left out); 7990100 on were first run as it stands;
-# 7990130-7990159 were first run to compare the fragment watershed's markers (session 36).
+# 7990130-7990159 were first run to compare the fragment watershed's markers, 7990160-7990189
+# to compare the closing of crack pixels without a direction (session 36).
 SEED0 = 7_990_100
 LEVELS = ("easy", "medium", "hard")
 PASS_MARK = 40  # EN 12150-1 minimum for 4-12 mm glass

@@ -586,6 +586,27 @@ def test_fragments_are_cut_at_necks_only():
     assert regions(corner) == 2
 
 
+def test_fragments_are_not_cut_into_strips_along_the_pixel_grid(monkeypatch):
+    # Threshold pixels off the ridge map have no crack direction. Closed as if horizontal (the
+    # angle of a zero vector), they cut the fragments of a rendered hard pane into thin
+    # horizontal strips: 370 regions 3 px high and twice as wide, against 3 as narrow and tall.
+    import cv2
+
+    import glassfrac.photo._tempered as T
+    from glassfrac.photo.synth import render_dicing
+
+    seen = {}
+    split = T._split_necks
+    monkeypatch.setattr(T, "_split_necks", lambda free: seen.setdefault("free", split(free)))
+    img, t = render_dicing(seed=964641, level="hard")
+    analyze(img, pixel_scale=t["px_per_mm"] * 1000.0)
+    _, _, st, _ = cv2.connectedComponentsWithStats(seen["free"], connectivity=4)
+    w, h, big = st[1:, 2], st[1:, 3], st[1:, 4] >= 9
+    flat = int(((h <= 3) & (w >= 2 * h) & big).sum())
+    tall = int(((w <= 3) & (h >= 2 * w) & big).sum())
+    assert flat <= 3 * tall + 20, (flat, tall)
+
+
 @pytest.mark.parametrize("cracks", ["dark", "light"])
 def test_dicing_count_of_a_rendered_tempered_pane(cracks):
     """A rendered tempered pane with known fragments (synth.render_dicing), its cracks darker

@@ -61,6 +61,11 @@ def fragment_stats(cm, *, pixel_scale: float | None = None, center=None):
     # so that two parallel cracks a few pixels apart are not closed across: that would fill
     # the narrow fragment between them.
     along = np.round((np.degrees(np.arctan2(cm.uy, cm.ux)) % 180.0) / 45.0).astype(int) % 4
+    # Threshold pixels off the ridge map have no direction (ux = uy = 0): they are not closed.
+    # Taken as horizontal (the angle of a zero vector), they were closed in x only, and the
+    # fragments came out cut into thin horizontal strips (a hard dev photo: 254 regions 3 px
+    # high or less and twice as wide, 2 as narrow and twice as tall).
+    along[np.hypot(cm.ux, cm.uy) < 1e-6] = 4
     closed = crack.copy()
     for d, k in zip((0, 2, 1, 3), _line_kernels(CLOSE_LENGTH)):  # x, y, down-right, down-left
         closed = np.maximum(closed, cv2.morphologyEx(crack & (along == d).astype(np.uint8),
