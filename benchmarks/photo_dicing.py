@@ -8,8 +8,10 @@ true one (the same rule on the true fragments, searched on a 5 mm grid): its med
 error, the share within 10% and 20%, and how often both agree on the 4-12 mm pass mark (40);
 in the square the analysis chose, its count against the true count there (segmentation apart
 from the search); the fragment count and median area over the photo against the truth
-(fragments wholly inside the photo); the impact error; seconds per photo. Writes
-benchmarks/results/photo_dicing.json.
+(fragments wholly inside the photo), and the count against the true fragments of at least
+MIN_AREA_PX2 (the smallest region the analysis takes for a fragment: the finest fragments by
+the impact, a few pixels across between crack lines 1-2 px wide, are not resolved at this
+size); the impact error; seconds per photo. Writes benchmarks/results/photo_dicing.json.
 
     .venv/bin/python benchmarks/photo_dicing.py [--photos 30] [--seed0 7990100] [--workers 2]
 """
@@ -23,18 +25,22 @@ import time
 import numpy as np
 
 from _util import write_results
+from glassfrac.photo._tempered import MIN_REGION_PX2 as MIN_AREA_PX2
 
 # Dev seeds 964621-964675 were used while building the renderer and the analysis's fragment
 # segmentation; 7990000-7990029 were run on an earlier version of the renderer (coarser
 # fragments, whole stretches of crack left out); 7990100 on were first run as it stands;
 # 7990130-7990159 were first run to compare the fragment watershed's markers, 7990160-7990189
-# to compare the closing of crack pixels without a direction (session 36).
+# to compare the closing of crack pixels without a direction (session 36), 7990190-7990219 to
+# compare the square kept off regions left out (session 37).
 SEED0 = 7_990_100
 LEVELS = ("easy", "medium", "hard")
 PASS_MARK = 40  # EN 12150-1 minimum for 4-12 mm glass
 
 
 def _one(job):
+    import shapely
+
     from glassfrac.photo import analyze
     from glassfrac.photo.synth import render_dicing, truth_dicing_count
 
@@ -52,12 +58,23 @@ def _one(job):
         "truth_count": truth["dicing_count"], "count": dicing.get("count"),
         "truth_in_square": truth_dicing_count(truth, square) if square else None,
         "truth_fragments": truth["n_fragments"], "fragments": frag.get("count"),
+        "truth_fragments_resolved": _resolved(truth, img.shape, shapely),
         "truth_area_median": truth["fragment_area_px2"]["median"],
         "area_median": (frag.get("area_px2") or {}).get("median"),
         "center_error_px": None if m.center_xy is None else float(
             np.hypot(*np.subtract(m.center_xy, truth["center_xy"]))),
     }
     return rec
+
+
+def _resolved(truth, shape, shapely) -> int:
+    """True fragments wholly inside the photo of at least MIN_AREA_PX2 (as the truth's
+    n_fragments frames them; the analysis works at the photo's size here, 768 x 1024)."""
+    h, w = shape[:2]
+    cells = [shapely.Polygon(c) for c in truth["fragments_px"]]
+    b = shapely.bounds(cells)
+    framed = (b[:, 0] > 1) & (b[:, 1] > 1) & (b[:, 2] < w - 1) & (b[:, 3] < h - 1)
+    return int((framed & (shapely.area(cells) >= MIN_AREA_PX2)).sum())
 
 
 def _ratio(a, b):
@@ -88,6 +105,9 @@ def summarize(records, level):
         "in_square_ratio_median": _median(_ratio(r["count"], r["truth_in_square"])
                                           for r in counted),
         "fragments_ratio_median": _median(_ratio(r["fragments"], r["truth_fragments"]) for r in rs),
+        "fragments_resolved_ratio_median": _median(_ratio(r["fragments"],
+                                                          r["truth_fragments_resolved"])
+                                                   for r in rs),
         "area_ratio_median": _median(_ratio(r["area_median"], r["truth_area_median"]) for r in rs),
         "center_error_px_median": _median(r["center_error_px"] for r in rs),
         "seconds_median": _median(r["seconds"] for r in rs),
@@ -112,7 +132,8 @@ def main():
               f"{s['within_20pct']:.3f}, pass mark agrees {s['pass_mark_agrees']:.3f} "
               f"({s['counted']}/{s['photos']} counted); in its square "
               f"{fmt(s['in_square_ratio_median'])}; "
-              f"fragments {fmt(s['fragments_ratio_median'])}, median area "
+              f"fragments {fmt(s['fragments_ratio_median'])} (of those of {MIN_AREA_PX2:g} px2 "
+              f"or more {fmt(s['fragments_resolved_ratio_median'])}), median area "
               f"{fmt(s['area_ratio_median'])}; impact {fmt(s['center_error_px_median'])} px; "
               f"{fmt(s['seconds_median'])} s")
     name = "photo_dicing" if args.seed0 == SEED0 else f"photo_dicing-seed{args.seed0}"

@@ -1,7 +1,10 @@
-"""Regenerate the README gallery: `make gallery` (or `.venv/bin/python docs/gallery.py`).
+"""Regenerate the README's pictures: `make gallery` (or `.venv/bin/python docs/gallery.py`).
 
-Six patterns on a 1 m x 1 m pane, every control derived from physics (pattern_params) except
-where a caption says otherwise; seeds fixed, so the picture is reproducible.
+gallery.png: six patterns on a 1 m x 1 m pane, every control derived from physics
+(pattern_params) except where a caption says otherwise. tempered_overlay.jpg: the overlay of a
+rendered broken tempered pane (glassfrac.photo.synth.render_dicing) analysed with its pixel
+scale, beside the EN 12150-1 square it counted, enlarged. Seeds fixed, so the pictures are
+reproducible.
 """
 
 from __future__ import annotations
@@ -53,5 +56,32 @@ def main(out: Path = Path(__file__).resolve().parent / "gallery.png") -> Path:
     return out
 
 
+def tempered(out: Path = Path(__file__).resolve().parent / "tempered_overlay.jpg") -> Path:
+    import cv2
+    import numpy as np
+
+    from glassfrac.photo import analyze
+    from glassfrac.photo._overlay import render_overlay
+    from glassfrac.photo.synth import render_dicing
+
+    img, truth = render_dicing(seed=964650, level="medium")
+    m = analyze(img, pixel_scale=truth["px_per_mm"] * 1000.0, keep_debug=True)
+    pic = render_overlay(m)
+    rows = m.debug["crack_map"].gray.shape[0]
+    x0, y0, x1, y1 = m.debug["fragments"]["square"]
+    pad = (x1 - x0) // 4
+    zoom = pic[max(0, y0 - pad):y1 + pad, max(0, x0 - pad):x1 + pad]
+    zoom = cv2.resize(zoom, None, fx=rows / zoom.shape[0], fy=rows / zoom.shape[0],
+                      interpolation=cv2.INTER_NEAREST)
+    top = np.hstack([pic[:rows], np.zeros((rows, 8, 3), np.uint8), zoom])
+    band = pic[rows:]
+    both = np.vstack([top, np.pad(band, ((0, 0), (0, top.shape[1] - band.shape[1]), (0, 0)))])
+    both = cv2.resize(both, None, fx=0.75, fy=0.75, interpolation=cv2.INTER_AREA)
+    cv2.imwrite(str(out), cv2.cvtColor(both, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 88])
+    print("written", out, f"(dicing count {m.dicing['count']:g}, true {truth['dicing_count']:g})")
+    return out
+
+
 if __name__ == "__main__":
     main()
+    tempered()

@@ -327,9 +327,13 @@ def test_overlay_written(tmp_path, easy):
     m = analyze(img, keep_debug=True)
     out = write_overlay(m, tmp_path / "o.png")
     pic = cv2.imread(str(out))
-    # At the working resolution (a 480 x 640 photo is enlarged to MIN_SIDE).
+    # At the working resolution (a 480 x 640 photo is enlarged to MIN_SIDE), the caption in a
+    # black band below the picture.
     assert pic is not None
-    assert pic.shape[:2] == tuple(round(n * m.working_scale) for n in img.shape[:2]) == (768, 1024)
+    rows, cols = (round(n * m.working_scale) for n in img.shape[:2])
+    assert (rows, cols) == (768, 1024) and pic.shape[1] == cols and pic.shape[0] > rows + 40
+    band = pic[rows:]
+    assert (band.max(-1) == 0).mean() > 0.8 and (band.min(-1) > 200).sum() > 100
     with pytest.raises(GlassfracError, match="keep_debug"):
         write_overlay(analyze(img), tmp_path / "p.png")
 
@@ -529,12 +533,11 @@ def test_crack_width_is_the_drawn_width(easy):
     assert 0.6 * drawn < m.crack_width_px < 1.4 * drawn, (m.crack_width_px, drawn)
 
 
-def test_dicing_square_stays_on_the_fragmented_glass():
-    # A dicing grid (12 px cells, 1 mm per px) with a bare patch where the fragments fell out:
-    # the fewest-fragments square must not be taken in the hole (it would count about 2).
+def _dicing_grid(seed: int) -> np.ndarray:
+    """A dicing grid, 480 x 640: lines 12 px apart (1 px, 90 on 200), each end a little off."""
     import cv2
 
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(seed)
     img = np.full((480, 640), 200, np.uint8)
     for x in range(0, 640, 12):
         cv2.line(img, (x + int(rng.integers(-2, 3)), 0), (x + int(rng.integers(-2, 3)), 479), 90,
@@ -542,6 +545,13 @@ def test_dicing_square_stays_on_the_fragmented_glass():
     for y in range(0, 480, 12):
         cv2.line(img, (0, y + int(rng.integers(-2, 3))), (639, y + int(rng.integers(-2, 3))), 90,
                  1, cv2.LINE_AA)
+    return img
+
+
+def test_dicing_square_stays_on_the_fragmented_glass():
+    # A dicing grid (12 px cells, 1 mm per px) with a bare patch where the fragments fell out:
+    # the fewest-fragments square must not be taken in the hole (it would count about 2).
+    img = _dicing_grid(0)
     img[150:330, 380:560] = 200
     m = analyze(img, pixel_scale=1000.0, center=(100, 100))
     x, y, w, h = m.dicing["square_xywh_px"]
@@ -554,6 +564,22 @@ def test_dicing_square_stays_on_the_fragmented_glass():
     m = analyze(img, pixel_scale=1000.0)
     assert not m.found and m.dicing["count"] >= 10
     assert any("impact was not located" in msg and "--center" in msg for msg in m.warnings)
+
+
+def test_dicing_square_is_not_taken_over_a_patch_left_out():
+    # A dicing grid (12 px cells, 1 mm per px) with a narrow patch whose cracks did not show:
+    # too bare to be a fragment (no cracks near its middle), too narrow to make the square's
+    # surroundings bare. Its fragments go uncounted, so a square over it would count fewest.
+    img = _dicing_grid(1)
+    img[300:340, 420:442] = 200
+    m = analyze(img, pixel_scale=1000.0, center=(100, 100), keep_debug=True)
+    x, y, w, h = m.dicing["square_xywh_px"]
+    overlap = max(0, min(x + w, 442) - max(x, 420)) * max(0, min(y + h, 340) - max(y, 300))
+    assert overlap < 0.02 * w * h, (x, y, overlap)
+    labels = m.debug["fragments"]["labels"]
+    s = m.working_scale
+    r0, r1, c0, c1 = (int(round(v * s)) for v in (305, 335, 425, 437))
+    assert (labels[r0:r1, c0:c1] == 0).all()  # the patch is left out, not counted
 
 
 def test_fragments_are_cut_at_necks_only():
@@ -607,17 +633,26 @@ def test_fragments_are_not_cut_into_strips_along_the_pixel_grid(monkeypatch):
     assert flat <= 3 * tall + 20, (flat, tall)
 
 
-@pytest.mark.parametrize("cracks", ["dark", "light"])
-def test_dicing_count_of_a_rendered_tempered_pane(cracks):
+@pytest.fixture(scope="module", params=["dark", "light"])
+def tempered_pane(request):
     """A rendered tempered pane with known fragments (synth.render_dicing), its cracks darker
-    than the glass on a light box or lighter on a dark cloth, the impact not given: the
-    square counted lies 100 mm from the impact the analysis found (EN 12150-1), the count in
-    it is near the true count there, and the count near the true fewest-fragments count."""
-    from glassfrac.photo.synth import render_dicing, truth_dicing_count
+    than the glass on a light box or lighter on a dark cloth, analysed with its pixel scale
+    and the impact not given (the working maps kept for the overlay)."""
+    from glassfrac.photo.synth import render_dicing
 
-    img, t = render_dicing(seed=964662, level="medium", overrides={"polarity": cracks})
-    assert t["cracks"] == cracks
-    m = analyze(img, pixel_scale=t["px_per_mm"] * 1000.0)
+    img, t = render_dicing(seed=964662, level="medium", overrides={"polarity": request.param})
+    assert t["cracks"] == request.param
+    return img, t, analyze(img, pixel_scale=t["px_per_mm"] * 1000.0, keep_debug=True)
+
+
+def test_dicing_count_of_a_rendered_tempered_pane(tempered_pane):
+    """The square counted lies 100 mm from the impact the analysis found (EN 12150-1), the
+    count in it is near the true count there, and the count near the true fewest-fragments
+    count."""
+    from glassfrac.photo.synth import truth_dicing_count
+
+    img, t, m = tempered_pane
+    assert m.dicing["count"] == m.dicing["whole"] + m.dicing["cut"] / 2
     x, y, side, _ = m.dicing["square_xywh_px"]
     cx, cy = t["center_xy"]
     near = np.hypot(np.clip(cx, x, x + side) - cx, np.clip(cy, y, y + side) - cy)
@@ -626,6 +661,34 @@ def test_dicing_count_of_a_rendered_tempered_pane(cracks):
     assert m.dicing["count"] == pytest.approx(there, rel=0.25)
     assert m.dicing["count"] == pytest.approx(t["dicing_count"], rel=0.3)
     assert m.fragments["count"] == pytest.approx(t["n_fragments"], rel=0.4)
+
+
+def test_overlay_of_a_tempered_pane_shows_what_the_dicing_count_counted(tempered_pane):
+    # The square outlined in white where the record puts it, the fragments wholly in it green
+    # and those its edge cuts yellow (as many as the record counts), the 100 mm round the
+    # impact pink, the other fragments each tinted, and the count in the caption below.
+    from glassfrac.photo._overlay import EXCLUDED, SQUARE, render_overlay
+
+    _, _, m = tempered_pane
+    pic = render_overlay(m).astype(int)
+    keep = m.debug["fragments"]
+    assert (len(keep["whole"]), len(keep["cut"])) == (m.dicing["whole"], m.dicing["cut"])
+    s = m.working_scale
+    x0, y0, x1, y1 = keep["square"]
+    x, y, side, _ = m.dicing["square_xywh_px"]
+    assert abs(x0 - x * s) <= 1 and abs(y0 - y * s) <= 1 and abs(x1 - x0 - side * s) <= 1
+    edge = np.concatenate([pic[y0 - 1, x0:x1], pic[y1, x0:x1], pic[y0:y1, x0 - 1], pic[y0:y1, x1]])
+    assert (np.abs(edge - SQUARE).max(-1) <= 40).mean() > 0.9
+    labels = keep["labels"]
+    for ids, hue in ((keep["whole"], "green"), (keep["cut"], "yellow")):
+        rgb = pic[:labels.shape[0]][np.isin(labels, ids)]
+        r, g, b = np.median(rgb, axis=0)
+        assert g > b + 60 and (g > r + 60 if hue == "green" else r > b + 60), (hue, r, g, b)
+    others = pic[:labels.shape[0]][(labels > 0) & ~np.isin(labels, np.r_[keep["whole"], keep["cut"]])]
+    assert others.std(axis=0).min() > 20  # tinted apart, not one colour
+    assert (np.abs(pic - EXCLUDED).max(-1) <= 40).sum() > 100
+    band = pic[labels.shape[0]:]
+    assert band.shape[0] > 40 and (band.min(-1) > 200).sum() > 100
 
 
 def test_faint_cracks_locate_the_impact_among_strong_scene_lines():

@@ -47,6 +47,25 @@ def test_the_text_line_gives_the_count(photo):
                           f"{cy:.0f}) px, crushed zone r = {rec['crushed_zone_radius_px']:.0f} px\n")
 
 
+def test_the_text_line_of_a_tempered_pane_gives_the_dicing_count(tmp_path):
+    from glassfrac.photo.synth import render_dicing
+
+    img, t = render_dicing(seed=11, level="easy", size=(384, 512))
+    path = tmp_path / "pane.png"
+    cv2.imwrite(str(path), img[:, :, ::-1])
+    args = ["analyze", str(path), "--px-per-mm", f"{t['px_per_mm']:.4f}"]
+    rec = json.loads(CliRunner().invoke(cli, args + ["--json"]).stdout)
+    res = CliRunner().invoke(cli, args)
+    assert res.exit_code == 0, res.output
+    d, f = rec["dicing"], rec["fragments"]
+    x, y, side, _ = d["square_xywh_px"]
+    assert res.stdout.splitlines()[1] == (
+        f"{path}: {f['count']} fragments (median {f['area_mm2']['median']:.3g} mm2); dicing "
+        f"count {d['count']:g} (EN 12150-1: {d['whole']} whole and {d['cut']} cut fragments in "
+        f"the sparsest 50 x 50 mm square, at ({x:.0f}, {y:.0f}) px, {side:.0f} px wide)")
+    assert d["count"] == d["whole"] + d["cut"] / 2 > 0
+
+
 def test_bad_files_do_not_stop_the_others(tmp_path, photo):
     path, _ = photo
     (tmp_path / "junk.png").write_text("junk")

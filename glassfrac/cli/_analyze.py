@@ -72,6 +72,22 @@ def _overlay_paths(photos, overlay_dir) -> list[Path | None]:
     return out
 
 
+def _tempered_line(rec: dict) -> str:
+    """The fragments and the EN 12150-1 dicing count of a record, in words."""
+    frag, dicing = rec["fragments"], rec.get("dicing")
+    area = frag.get("area_mm2") or frag.get("area_px2")
+    unit = "mm2" if "area_mm2" in frag else "px2"
+    out = f"{frag['count']} fragments" + (f" (median {area['median']:.3g} {unit})" if area else "")
+    if dicing is None:
+        return out
+    if dicing.get("count") is None:
+        return out + f"; no dicing count: {dicing['reason']}"
+    x, y, side, _ = dicing["square_xywh_px"]
+    return (out + f"; dicing count {dicing['count']:g} (EN 12150-1: {dicing['whole']} whole and "
+            f"{dicing['cut']} cut fragments in the sparsest 50 x 50 mm square, at ({x:.0f}, "
+            f"{y:.0f}) px, {side:.0f} px wide)")
+
+
 @click.command("analyze")
 @click.argument("photos", nargs=-1, required=True)
 @click.option("--center", callback=_center, help="Impact point X,Y in pixels (x right, y down).")
@@ -113,6 +129,8 @@ def analyze_cmd(photos, center, px_per_mm, as_json, overlay_dir, workers):
                 )
             else:
                 click.echo(f"{rec['file']}: not counted: {rec['reason']}")
+            if "fragments" in rec:
+                click.echo(f"{rec['file']}: {_tempered_line(rec)}")
             for w in rec.get("warnings", []):
                 click.echo(f"{rec['file']}: warning: {w}", err=True)
     if as_json:

@@ -714,8 +714,11 @@ def _done(m: Measurement, t0: float) -> Measurement:
         m._fragments_wanted = False
         # The impact: the one found, or the one given; a centre turned down is no impact.
         impact = m.center_xy if (m.found or m.center_given) else None
+        keep = None
+        if m.debug is not None:
+            keep = m.debug["fragments"] = {}
         m.fragments, m.dicing = fragment_stats(m._crack_map, pixel_scale=m.pixel_scale,
-                                               center=impact)
+                                               center=impact, keep=keep)
         if m.dicing is not None and m.dicing.get("count") is not None and impact is None:
             m.warnings.append(
                 "the impact was not located, so the dicing count's square may lie within "

@@ -4,9 +4,15 @@ Drawn on the dimmed working image: crack pixels coloured by what they counted as
 radial, blue ring, gray other), the centre (red cross), the crushed zone (orange circle), the
 counting circles (yellow) with a red dot at each crossing counted, the rings found (cyan;
 ellipses in an oblique view), other impacts in the photo (white diagonal crosses: not the one
-counted), and a caption with the count, its interval and the warnings. Without a star, the
+counted), and a caption with the count, its interval and the warnings (in a band below the
+picture, so that it hides none of it: a dicing square is often near the top). Without a star, the
 caption gives the reason, and only the centre that was tried is drawn (a magenta cross), the
-crack pixels coloured by how they lie around it.
+crack pixels coloured by how they lie around it. Tempered glass (fragments measured): every
+fragment found is tinted a colour of its own, so that two fragments merged into one show as
+one patch; the EN 12150-1 square counted is outlined in white, the fragments wholly in it
+green (each counts 1) and those its edge cuts yellow (1/2 each), the 100 mm round the impact
+that the count keeps out in pink, and the box the square was looked for in (25 mm inside the
+pane) in gray.
 """
 
 from __future__ import annotations
@@ -22,11 +28,18 @@ __all__ = ["render_overlay", "write_overlay"]
 
 TRIED = (255, 0, 255)  # the cross of a centre that was tried, in a photo turned down
 OTHER = (255, 255, 255)  # the diagonal cross of another impact, whose cracks were not counted
+WHOLE = (40, 220, 40)  # a fragment wholly in the dicing square (counts 1)
+CUT = (255, 220, 0)  # a fragment cut by the dicing square's edge (counts 1/2)
+SQUARE = (255, 255, 255)  # the dicing square's outline
+EXCLUDED = (255, 110, 190)  # the 100 mm round the impact kept out of the dicing count
+SEARCHED = (170, 170, 170)  # the box the dicing square was looked for in
+TINT = 0.35  # opacity of a fragment's own colour (its own and the photo's shading show through)
+FILL = 0.6  # opacity of the colours of the fragments counted in the square
 
 
 def render_overlay(measurement) -> np.ndarray:
-    """The overlay of a :class:`Measurement` made with ``keep_debug=True``, as uint8 RGB at
-    the working resolution."""
+    """The overlay of a :class:`Measurement` made with ``keep_debug=True``, as uint8 RGB: the
+    picture at the working resolution, the caption in a band below it."""
     import cv2
 
     dbg = measurement.debug
@@ -38,6 +51,9 @@ def render_overlay(measurement) -> np.ndarray:
     cm = dbg["crack_map"]
     base = (cm.gray * 0.55 * 255).astype(np.uint8)
     img = np.stack([base] * 3, axis=-1)
+    frags = dbg.get("fragments")
+    if frags and "labels" in frags:
+        _tint_fragments(img, frags)
     img[cm.skeleton] = (150, 150, 150)
     counts = dbg.get("counts")
     m = measurement
@@ -74,6 +90,8 @@ def render_overlay(measurement) -> np.ndarray:
             o = (int(round(ox * scale)), int(round(oy * scale)))
             cv2.line(img, (o[0] - arm, o[1] - arm), (o[0] + arm, o[1] + arm), OTHER, 2, cv2.LINE_AA)
             cv2.line(img, (o[0] - arm, o[1] + arm), (o[0] + arm, o[1] - arm), OTHER, 2, cv2.LINE_AA)
+    if frags and "square" in frags:
+        _draw_dicing(img, frags)
     if m.found:
         lines = [
             f"radials: {m.n_radial} (range {m.n_radial_interval[0]}-{m.n_radial_interval[1]})"
@@ -90,22 +108,68 @@ def render_overlay(measurement) -> np.ndarray:
             lines.append("the magenta cross: the " + ("given" if m.center_given else "best")
                          + " centre, where no count was made (the cracks green where they "
                          "point at it)")
+    if m.fragments is not None:
+        area = m.fragments.get("area_mm2") or m.fragments.get("area_px2")
+        lines.append(f"fragments: {m.fragments['count']} (each its own tint)" + (
+            "" if not area else f", median {area['median']:.3g} "
+            + ("mm2" if "area_mm2" in m.fragments else "px2")))
     if m.dicing and m.dicing.get("count") is not None:
-        lines.append(f"dicing: {m.dicing['count']:.1f} fragments in the sparsest 50x50 mm square")
+        d = m.dicing
+        lines.append(f"dicing: {d['count']:.1f} fragments in the sparsest 50x50 mm square (white:"
+                     f" {d['whole']} whole, green, + {d['cut']} cut by its edge, yellow, at 1/2)"
+                     + ("; pink: the 100 mm round the impact, kept out"
+                        if frags and frags.get("impact_exclusion") else ""))
+    elif m.dicing:
+        lines.append(f"no dicing count: {m.dicing.get('reason')}")
     lines += [f"! {w}" for w in m.warnings]
     fs = max(0.4, img.shape[1] / 1800)
-    y = int(28 * fs / 0.6)
-    for text in lines:
-        for chunk in _wrap(text, img.shape[1] - 20, fs):
-            # A dark outline from the same thin strokes shifted around (a thicker stroke would
-            # also space the letters wider, and its text would run past the white one).
-            for dx, dy in ((-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)):
-                cv2.putText(img, chunk, (10 + 2 * dx, y + 2 * dy), cv2.FONT_HERSHEY_SIMPLEX, fs,
-                            (0, 0, 0), 1, cv2.LINE_AA)
-            cv2.putText(img, chunk, (10, y), cv2.FONT_HERSHEY_SIMPLEX, fs, (255, 255, 255), 1,
-                        cv2.LINE_AA)
-            y += int(24 * fs / 0.6)
-    return img
+    chunks = [c for text in lines for c in _wrap(text, img.shape[1] - 20, fs)]
+    step = int(24 * fs / 0.6)
+    band = np.zeros((step * len(chunks) + int(14 * fs / 0.6), img.shape[1], 3), np.uint8)
+    y = int(26 * fs / 0.6)
+    for chunk in chunks:
+        cv2.putText(band, chunk, (10, y), cv2.FONT_HERSHEY_SIMPLEX, fs, (255, 255, 255), 1,
+                    cv2.LINE_AA)
+        y += step
+    return np.vstack([img, band])
+
+
+def _tint_fragments(img: np.ndarray, frags: dict) -> None:
+    """Each fragment of ``frags["labels"]`` tinted its own colour (one from its label, so the
+    same photo is drawn alike), the fragments counted in the dicing square in shades of green
+    (whole) or yellow (cut by its edge); in place on ``img`` (RGB, uint8)."""
+    labels = frags["labels"]
+    n = int(labels.max()) + 1
+    rng = np.random.default_rng(0)
+    hue = rng.uniform(0.0, 1.0, n)
+    # Bright, saturated colours (HSV with S = 0.6, V = 1), none of them the counted ones.
+    k = (np.arange(3)[None, :] * 1.0 / 3.0 + hue[:, None]) % 1.0
+    colour = 255.0 * (1.0 - 0.6 * np.clip(np.abs(6.0 * k - 3.0) - 1.0, 0.0, 1.0))
+    colour = colour[:, [0, 2, 1]]
+    alpha = np.full(n, TINT)
+    # The counted ones in shades of their colour, so that each stands apart from its neighbours.
+    shade = rng.uniform(0.55, 1.0, n)
+    for key, c in (("whole", WHOLE), ("cut", CUT)):
+        ids = np.asarray(frags.get(key, []), int)
+        colour[ids] = np.asarray(c, float)[None, :] * shade[ids, None]
+        alpha[ids] = FILL
+    colour[0], alpha[0] = 0.0, 0.0  # cracks and regions left out keep the photo
+    a = alpha[labels][..., None]
+    img[:] = np.round((1.0 - a) * img + a * colour[labels]).astype(np.uint8)
+
+
+def _draw_dicing(img: np.ndarray, frags: dict) -> None:
+    """The dicing square (white), the box it was looked for in (gray) and the 100 mm round the
+    impact kept out (pink), in place on ``img``."""
+    import cv2
+
+    x0, y0, x1, y1 = (int(round(v)) for v in frags["searched"])
+    cv2.rectangle(img, (x0, y0), (x1, y1), SEARCHED, 1, cv2.LINE_AA)
+    if frags.get("impact_exclusion"):
+        (cx, cy), r = frags["impact_exclusion"]
+        cv2.circle(img, (int(round(cx)), int(round(cy))), int(round(r)), EXCLUDED, 2, cv2.LINE_AA)
+    x0, y0, x1, y1 = frags["square"]
+    cv2.rectangle(img, (x0 - 1, y0 - 1), (x1, y1), SQUARE, 2, cv2.LINE_AA)
 
 
 def _wrap(text: str, width: int, scale: float) -> list[str]:

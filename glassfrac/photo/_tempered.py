@@ -11,8 +11,9 @@ out. Checked against rendered dicing photos with known fragments
 clause 8) counts the fragments in the 50 mm x 50 mm square with the fewest of them, outside a
 100 mm radius around the impact and a 25 mm band along the edges; fragments cut by the square's
 edge count as halves. Only squares on the fragmented glass are searched (GLASS_COVER of them
-where the cracks are dense), not the background or a hole. With a pixel scale that count is
-reported; the size distribution is in px^2 and, with a scale, in mm^2.
+where the cracks are dense, and no more than the rest over regions left out), not the
+background, a hole, or a patch whose fragments could not be told apart. With a pixel scale
+that count is reported; the size distribution is in px^2 and, with a scale, in mm^2.
 """
 
 from __future__ import annotations
@@ -34,11 +35,18 @@ CLOSE_LENGTH = 5  # gaps in a crack line closed along it [working px]
 # plus NECK_SOFT, is under NECK_RATIO of the narrower one's (the same share at every scale).
 NECK_RATIO = 0.75
 NECK_SOFT = 0.5  # [working px]: keeps the ratio sensible on fragments a few pixels wide
+# Below ~3x3 px a "fragment" is a gap between two crack pixels, not glass.
+MIN_REGION_PX2 = 9  # [working px^2]
 
 
-def fragment_stats(cm, *, pixel_scale: float | None = None, center=None):
+def fragment_stats(cm, *, pixel_scale: float | None = None, center=None, keep=None):
     """Fragment statistics of a crack map; ``pixel_scale`` [photo px/m], ``center`` (x, y)
-    [photo px]. Returns (fragments dict, dicing dict or None)."""
+    [photo px]. Returns (fragments dict, dicing dict or None). With ``keep`` (a dict), what
+    the overlay draws goes into it, at working resolution: ``labels`` (the fragment of each
+    pixel, 0 on the cracks and on regions left out), and with a count ``square`` (x0, y0, x1,
+    y1), ``whole`` and ``cut`` (the labels of the fragments counted 1 and 1/2), ``searched``
+    (the box the square was looked for in, 25 mm inside the pane) and ``impact_exclusion``
+    ((x, y), radius) or None."""
     import cv2
 
     s = cm.scale
@@ -79,8 +87,7 @@ def fragment_stats(cm, *, pixel_scale: float | None = None, center=None):
     y1 = y0 + stats[:, cv2.CC_STAT_HEIGHT]
     area = stats[:, cv2.CC_STAT_AREA].astype(np.float64)
     inner = (x0 > 0) & (y0 > 0) & (x1 < w) & (y1 < h)
-    # Below ~3x3 px a "fragment" is a gap between two crack pixels, not glass.
-    inner &= area >= 9
+    inner &= area >= MIN_REGION_PX2
     # A fragment lies among cracks: a region cut out of the bare background around the pane
     # (the table, the light box) has hardly any near it.
     k = max(15, int(0.03 * max(h, w))) | 1
@@ -90,6 +97,8 @@ def fragment_stats(cm, *, pixel_scale: float | None = None, center=None):
     cyi = np.clip(np.round(cents[:, 1]).astype(int), 0, h - 1)
     inner &= near[cyi, cxi] >= GLASS_DENSITY * typical
     inner[0] = False
+    if keep is not None:
+        keep["labels"] = np.where(inner[labels], labels, 0).astype(np.int32)
     areas_px = area[inner] / (s * s)  # back to photo pixels
     frag: dict[str, Any] = {"count": int(inner.sum())}
     if len(areas_px):
@@ -104,8 +113,10 @@ def fragment_stats(cm, *, pixel_scale: float | None = None, center=None):
             frag["histogram_mm2"] = {"edges": edges.tolist(), "counts": hist.tolist()}
     if not pixel_scale:
         return frag, None
+    # Regions left out (neither crack nor counted, nor a gap between crack pixels).
+    left = (free > 0) & ~inner[labels] & (area[labels] >= MIN_REGION_PX2)
     return frag, _dicing(labels, inner, cents, (x0, y0, x1, y1), pixel_scale * s, center, s,
-                         closed)
+                         closed, keep, left)
 
 
 def _split_necks(free):
@@ -145,8 +156,9 @@ def _line_kernels(n: int) -> list[np.ndarray]:
     return [h, h.T.copy(), np.eye(n, dtype=np.uint8), np.fliplr(np.eye(n, dtype=np.uint8)).copy()]
 
 
-def _dicing(labels, inner, cents, boxes, px_per_m, center, s, crack) -> dict[str, Any]:
-    """The 50 mm square with the fewest fragments (working px; ``px_per_m`` at working res)."""
+def _dicing(labels, inner, cents, boxes, px_per_m, center, s, crack, keep, left) -> dict[str, Any]:
+    """The 50 mm square with the fewest fragments (working px; ``px_per_m`` at working res);
+    what the overlay draws goes into ``keep`` (see fragment_stats) where it is a dict."""
     import cv2
 
     h, w = labels.shape
@@ -175,6 +187,7 @@ def _dicing(labels, inner, cents, boxes, px_per_m, center, s, crack) -> dict[str
     typical = float(np.median(density[density > 0])) if (density > 0).any() else 0.0
     glass = (density >= GLASS_DENSITY * typical).astype(np.uint8)
     cover = cv2.integral(glass)
+    unknown = cv2.integral(left.astype(np.uint8))
     step = max(1.0, side / 10)
     best = None
     imp = None if center is None else (center[0] * s, center[1] * s)
@@ -184,6 +197,13 @@ def _dicing(labels, inner, cents, boxes, px_per_m, center, s, crack) -> dict[str
             e, f = min(w, int(round(x + side))), min(h, int(round(y + side)))
             on_glass = cover[f, e] - cover[b, e] - cover[f, a] + cover[b, a]
             if on_glass < GLASS_COVER * (e - a) * (f - b):
+                continue
+            # Nor over regions left out (a patch whose cracks were too faint to close it
+            # reads as background): their fragments would not be counted, and such a square
+            # would win the search (real photo p04: a square a sixth over them, 15.5 against
+            # 16.5 away from them).
+            lost = unknown[f, e] - unknown[b, e] - unknown[f, a] + unknown[b, a]
+            if lost > (1.0 - GLASS_COVER) * (e - a) * (f - b):
                 continue
             if imp is not None:
                 # Nearest point of the square to the impact must be outside the exclusion.
@@ -207,8 +227,14 @@ def _dicing(labels, inner, cents, boxes, px_per_m, center, s, crack) -> dict[str
     bx0, by0, bx1, by1 = (b[present] for b in boxes)
     whole = (bx0 >= xi0) & (by0 >= yi0) & (bx1 <= xi1) & (by1 <= yi1)
     count = float(whole.sum() + 0.5 * (~whole).sum())
+    if keep is not None:
+        keep.update(square=(xi0, yi0, xi1, yi1), whole=present[whole], cut=present[~whole],
+                    searched=(float(px0), float(py0), float(px1), float(py1)),
+                    impact_exclusion=None if imp is None else (imp, IMPACT_EXCLUSION_M * px_per_m))
     return {
         "count": count,
+        "whole": int(whole.sum()),
+        "cut": int((~whole).sum()),
         "square_xywh_px": [float(x / s), float(y / s), float(side / s), float(side / s)],
         "rule": "EN 12150-1: fewest fragments in a 50 x 50 mm square, 100 mm from the impact "
         "and 25 mm from the edges; cut fragments count 1/2",
