@@ -8,10 +8,13 @@ true one (the same rule on the true fragments, searched on a 5 mm grid): its med
 error, the share within 10% and 20%, and how often both agree on the 4-12 mm pass mark (40);
 in the square the analysis chose, its count against the true count there (segmentation apart
 from the search); the fragment count and median area over the photo against the truth
-(fragments wholly inside the photo), and the count against the true fragments of at least
-MIN_AREA_PX2 (the smallest region the analysis takes for a fragment: the finest fragments by
-the impact, a few pixels across between crack lines 1-2 px wide, are not resolved at this
-size); the impact error; seconds per photo. Writes benchmarks/results/photo_dicing.json.
+(fragments wholly inside the photo), and both the count in the square and over the photo
+against the true fragments that a photo of this size resolves: at least MIN_AREA_PX2 (the
+smallest region the analysis takes for a fragment; the finest fragments by the impact are a
+few pixels across between crack lines 1-2 px wide) and at least RESOLVED_WIDTH_PX wide (twice
+the area over the perimeter: slivers between two cracks that run side by side photograph as
+one wide crack line); the impact error; seconds per photo. Writes
+benchmarks/results/photo_dicing.json.
 
     .venv/bin/python benchmarks/photo_dicing.py [--photos 30] [--seed0 7990100] [--workers 2]
 """
@@ -36,6 +39,11 @@ from glassfrac.photo._tempered import MIN_REGION_PX2 as MIN_AREA_PX2
 SEED0 = 7_990_100
 LEVELS = ("easy", "medium", "hard")
 PASS_MARK = 40  # EN 12150-1 minimum for 4-12 mm glass
+# Narrower fragments (2 area / perimeter [px]) are slivers between two cracks a pixel or two
+# apart, drawn as one wide line: in squares the analysis counted at under 3/4 of the truth
+# there (9 easy photos of 7990100-7990129) the truth came from 55-166 down to 36-78 without
+# them, against 32-64 counted.
+RESOLVED_WIDTH_PX = 1.5
 
 
 def _one(job):
@@ -52,13 +60,20 @@ def _one(job):
     dicing = m.dicing or {}
     frag = m.fragments or {}
     square = dicing.get("square_xywh_px")
+    cells = [shapely.Polygon(c) for c in truth["fragments_px"]]
+    area = shapely.area(cells)
+    resolved = (area >= MIN_AREA_PX2) & (2 * area / shapely.length(cells) >= RESOLVED_WIDTH_PX)
     rec = {
         "seed": seed, "level": level, "seconds": seconds, "cracks": truth["cracks"],
         "px_per_mm": truth["px_per_mm"],
         "truth_count": truth["dicing_count"], "count": dicing.get("count"),
+        "square_xywh_px": square,
         "truth_in_square": truth_dicing_count(truth, square) if square else None,
+        "truth_in_square_resolved": truth_dicing_count(
+            {"fragments_px": [c for c, ok in zip(truth["fragments_px"], resolved) if ok]},
+            square) if square else None,
         "truth_fragments": truth["n_fragments"], "fragments": frag.get("count"),
-        "truth_fragments_resolved": _resolved(truth, img.shape, shapely),
+        "truth_fragments_resolved": int((resolved & _framed(cells, img.shape, shapely)).sum()),
         "truth_area_median": truth["fragment_area_px2"]["median"],
         "area_median": (frag.get("area_px2") or {}).get("median"),
         "center_error_px": None if m.center_xy is None else float(
@@ -67,14 +82,12 @@ def _one(job):
     return rec
 
 
-def _resolved(truth, shape, shapely) -> int:
-    """True fragments wholly inside the photo of at least MIN_AREA_PX2 (as the truth's
-    n_fragments frames them; the analysis works at the photo's size here, 768 x 1024)."""
+def _framed(cells, shape, shapely) -> np.ndarray:
+    """Which true fragments (shapely Polygons) lie wholly inside the photo, as the truth's
+    n_fragments frames them (the analysis works at the photo's size here, 768 x 1024)."""
     h, w = shape[:2]
-    cells = [shapely.Polygon(c) for c in truth["fragments_px"]]
     b = shapely.bounds(cells)
-    framed = (b[:, 0] > 1) & (b[:, 1] > 1) & (b[:, 2] < w - 1) & (b[:, 3] < h - 1)
-    return int((framed & (shapely.area(cells) >= MIN_AREA_PX2)).sum())
+    return (b[:, 0] > 1) & (b[:, 1] > 1) & (b[:, 2] < w - 1) & (b[:, 3] < h - 1)
 
 
 def _ratio(a, b):
@@ -104,6 +117,9 @@ def summarize(records, level):
         if counted else 0.0,
         "in_square_ratio_median": _median(_ratio(r["count"], r["truth_in_square"])
                                           for r in counted),
+        "in_square_resolved_ratio_median": _median(_ratio(r["count"],
+                                                          r["truth_in_square_resolved"])
+                                                   for r in counted),
         "fragments_ratio_median": _median(_ratio(r["fragments"], r["truth_fragments"]) for r in rs),
         "fragments_resolved_ratio_median": _median(_ratio(r["fragments"],
                                                           r["truth_fragments_resolved"])
@@ -131,9 +147,10 @@ def main():
               f"{fmt(s['count_ratio_median'])}), within 10% {s['within_10pct']:.3f}, 20% "
               f"{s['within_20pct']:.3f}, pass mark agrees {s['pass_mark_agrees']:.3f} "
               f"({s['counted']}/{s['photos']} counted); in its square "
-              f"{fmt(s['in_square_ratio_median'])}; "
-              f"fragments {fmt(s['fragments_ratio_median'])} (of those of {MIN_AREA_PX2:g} px2 "
-              f"or more {fmt(s['fragments_resolved_ratio_median'])}), median area "
+              f"{fmt(s['in_square_ratio_median'])} (resolved "
+              f"{fmt(s['in_square_resolved_ratio_median'])}); "
+              f"fragments {fmt(s['fragments_ratio_median'])} (resolved "
+              f"{fmt(s['fragments_resolved_ratio_median'])}), median area "
               f"{fmt(s['area_ratio_median'])}; impact {fmt(s['center_error_px_median'])} px; "
               f"{fmt(s['seconds_median'])} s")
     name = "photo_dicing" if args.seed0 == SEED0 else f"photo_dicing-seed{args.seed0}"
