@@ -13,7 +13,8 @@ against the true fragments that a photo of this size resolves: at least MIN_AREA
 smallest region the analysis takes for a fragment; the finest fragments by the impact are a
 few pixels across between crack lines 1-2 px wide) and at least RESOLVED_WIDTH_PX wide (twice
 the area over the perimeter: slivers between two cracks that run side by side photograph as
-one wide crack line); the impact error; seconds per photo. Writes
+one wide crack line); the impact error; how far the pane's box as found (from which the
+25 mm band along its edges is kept out) lies from the true one; seconds per photo. Writes
 benchmarks/results/photo_dicing.json.
 
     .venv/bin/python benchmarks/photo_dicing.py [--photos 30] [--seed0 7990100] [--workers 2]
@@ -35,7 +36,8 @@ from glassfrac.photo._tempered import MIN_REGION_PX2 as MIN_AREA_PX2
 # fragments, whole stretches of crack left out); 7990100 on were first run as it stands;
 # 7990130-7990159 were first run to compare the fragment watershed's markers, 7990160-7990189
 # to compare the closing of crack pixels without a direction (session 36), 7990190-7990219 to
-# compare the square kept off regions left out (session 37).
+# compare the square kept off regions left out (session 37), 7990250-7990279 to compare the
+# pane's box cut where the fragments' cover falls (session 38).
 SEED0 = 7_990_100
 LEVELS = ("easy", "medium", "hard")
 PASS_MARK = 40  # EN 12150-1 minimum for 4-12 mm glass
@@ -78,8 +80,19 @@ def _one(job):
         "area_median": (frag.get("area_px2") or {}).get("median"),
         "center_error_px": None if m.center_xy is None else float(
             np.hypot(*np.subtract(m.center_xy, truth["center_xy"]))),
+        "pane_xyxy_px": dicing.get("pane_xyxy_px"),
+        "pane_error_px": _pane_error(dicing.get("pane_xyxy_px"), truth["pane_xywh_px"]),
     }
     return rec
+
+
+def _pane_error(found, true_xywh):
+    """The largest distance [px] between a side of the pane's box as the analysis found it
+    (x0, y0, x1, y1) and the true one: the 25 mm band kept out runs from it."""
+    if found is None:
+        return None
+    x, y, w, h = true_xywh
+    return float(np.abs(np.subtract(found, [x, y, x + w, y + h])).max())
 
 
 def _framed(cells, shape, shapely) -> np.ndarray:
@@ -126,6 +139,9 @@ def summarize(records, level):
                                                    for r in rs),
         "area_ratio_median": _median(_ratio(r["area_median"], r["truth_area_median"]) for r in rs),
         "center_error_px_median": _median(r["center_error_px"] for r in rs),
+        "pane_error_px_median": _median(r["pane_error_px"] for r in rs),
+        "pane_error_px_max": max((r["pane_error_px"] for r in rs if r["pane_error_px"] is not None),
+                                 default=None),
         "seconds_median": _median(r["seconds"] for r in rs),
     }
 
@@ -152,6 +168,8 @@ def main():
               f"fragments {fmt(s['fragments_ratio_median'])} (resolved "
               f"{fmt(s['fragments_resolved_ratio_median'])}), median area "
               f"{fmt(s['area_ratio_median'])}; impact {fmt(s['center_error_px_median'])} px; "
+              f"pane's edges {fmt(s['pane_error_px_median'])} px (max "
+              f"{fmt(s['pane_error_px_max'])}); "
               f"{fmt(s['seconds_median'])} s")
     name = "photo_dicing" if args.seed0 == SEED0 else f"photo_dicing-seed{args.seed0}"
     path = write_results(name, {"seed0": args.seed0, "photos": args.photos,

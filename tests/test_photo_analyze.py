@@ -633,6 +633,67 @@ def test_fragments_are_not_cut_into_strips_along_the_pixel_grid(monkeypatch):
     assert flat <= 3 * tall + 20, (flat, tall)
 
 
+def _fragment_block(shape, box, cell: int = 10) -> np.ndarray:
+    """True on square fragments ``cell`` px apart (a 1 px crack between them) in ``box``
+    (x0, y0, x1, y1), the pane of a mask ``shape`` (rows, cols)."""
+    on = np.zeros(shape, bool)
+    x0, y0, x1, y1 = box
+    on[y0:y1, x0:x1] = True
+    on[y0:y1, x0:x1][::cell] = False
+    on[y0:y1, x0:x1][:, ::cell] = False
+    return on
+
+
+def test_pane_box_leaves_out_the_fringe_around_the_pane():
+    from glassfrac.photo._tempered import _pane_box
+
+    box = (50, 60, 600, 400)
+    pane = _fragment_block((480, 660), box)
+    got = _pane_box(pane)  # nothing around it: the box of its fragments
+    assert max(abs(a - b) for a, b in zip(got, box)) <= 1, got
+    # Regions scattered over the table around it, parted from it by the pane's edge line (4 px
+    # where nothing is covered): left out.
+    rng = np.random.default_rng(0)
+    fringe = np.zeros_like(pane)
+    for x, y in rng.uniform([10, 10], [650, 470], (4000, 2)).astype(int):
+        fringe[y:y + 4, x:x + 5] = True
+    gap = np.zeros_like(pane)
+    gap[box[1] - 4:box[3] + 4, box[0] - 4:box[2] + 4] = True
+    fringe &= ~gap
+    assert 0.15 < fringe.sum() / (~gap).sum() < 0.5  # a sixth to a half of the table covered
+    got = _pane_box(pane | fringe)
+    assert max(abs(a - b) for a, b in zip(got, box)) <= 1, got
+    # A crack line along the pane's edge, inside it, is not taken for the edge.
+    lined = pane.copy()
+    lined[:, 80:82] = False
+    lined[90:92, :] = False
+    got = _pane_box(lined)
+    assert max(abs(a - b) for a, b in zip(got, box)) <= 1, got
+
+
+def test_dicing_edge_band_is_kept_from_the_pane_not_the_fringe():
+    # A rendered hard pane on a dark table: the line threshold cuts the noise just outside
+    # the pane into regions among enough cracks to pass for fragments. Taken for glass, they
+    # moved the pane's box 20-40 mm out, and with it the 25 mm band along its edges that
+    # EN 12150-1 keeps out (this pane: 90 px at the top), where the square was then taken.
+    from glassfrac.photo.synth import render_dicing
+
+    img, t = render_dicing(seed=964680, level="hard")
+    m = analyze(img, pixel_scale=t["px_per_mm"] * 1000.0, keep_debug=True)
+    keep = m.debug["fragments"]
+    s = m.working_scale
+    x, y, w, h = t["pane_xywh_px"]
+    e = 25 * t["px_per_mm"]
+    searched = np.array(keep["searched"]) / s
+    assert np.abs(searched - [x + e, y + e, x + w - e, y + h - e]).max() < 8, searched
+    pane = m.dicing["pane_xyxy_px"]  # the record gives the pane's box as found
+    assert np.abs(np.subtract(pane, [x, y, x + w, y + h])).max() < 8, pane
+    rows, cols = np.nonzero(keep["labels"])
+    # (a fragment along the edge may take in a few pixels of the fringe)
+    assert cols.min() / s >= x - 5 and cols.max() / s <= x + w + 5
+    assert rows.min() / s >= y - 5 and rows.max() / s <= y + h + 5
+
+
 @pytest.fixture(scope="module", params=["dark", "light"])
 def tempered_pane(request):
     """A rendered tempered pane with known fragments (synth.render_dicing), its cracks darker
@@ -667,7 +728,7 @@ def test_overlay_of_a_tempered_pane_shows_what_the_dicing_count_counted(tempered
     # The square outlined in white where the record puts it, the fragments wholly in it green
     # and those its edge cuts yellow (as many as the record counts), the 100 mm round the
     # impact pink, the other fragments each tinted, and the count in the caption below.
-    from glassfrac.photo._overlay import EXCLUDED, SQUARE, render_overlay
+    from glassfrac.photo._overlay import EXCLUDED, SEARCHED, SQUARE, render_overlay
 
     _, _, m = tempered_pane
     pic = render_overlay(m).astype(int)
@@ -687,6 +748,11 @@ def test_overlay_of_a_tempered_pane_shows_what_the_dicing_count_counted(tempered
     others = pic[:labels.shape[0]][(labels > 0) & ~np.isin(labels, np.r_[keep["whole"], keep["cut"]])]
     assert others.std(axis=0).min() > 20  # tinted apart, not one colour
     assert (np.abs(pic - EXCLUDED).max(-1) <= 40).sum() > 100
+    # The pane's box as found, outlined in gray where the record puts it.
+    x0, y0, x1, y1 = keep["pane"]
+    assert np.abs(np.subtract(keep["pane"], np.array(m.dicing["pane_xyxy_px"]) * s)).max() <= 1
+    rim = np.concatenate([pic[y0, x0:x1], pic[y1 - 1, x0:x1], pic[y0:y1, x0], pic[y0:y1, x1 - 1]])
+    assert (np.abs(rim - SEARCHED).max(-1) <= 40).mean() > 0.9
     band = pic[labels.shape[0]:]
     assert band.shape[0] > 40 and (band.min(-1) > 200).sum() > 100
 

@@ -11,8 +11,8 @@ crack pixels coloured by how they lie around it. Tempered glass (fragments measu
 fragment found is tinted a colour of its own, so that two fragments merged into one show as
 one patch; the EN 12150-1 square counted is outlined in white, the fragments wholly in it
 green (each counts 1) and those its edge cuts yellow (1/2 each), the 100 mm round the impact
-that the count keeps out in pink, and the box the square was looked for in (25 mm inside the
-pane) in gray.
+that the count keeps out in pink, and in gray the pane's box as found (a thick line) and the
+box the square was looked for in, 25 mm inside it (a thin one).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ WHOLE = (40, 220, 40)  # a fragment wholly in the dicing square (counts 1)
 CUT = (255, 220, 0)  # a fragment cut by the dicing square's edge (counts 1/2)
 SQUARE = (255, 255, 255)  # the dicing square's outline
 EXCLUDED = (255, 110, 190)  # the 100 mm round the impact kept out of the dicing count
-SEARCHED = (170, 170, 170)  # the box the dicing square was looked for in
+SEARCHED = (170, 170, 170)  # the pane's box as found, and the box the square was looked for in
 TINT = 0.35  # opacity of a fragment's own colour (its own and the photo's shading show through)
 FILL = 0.6  # opacity of the colours of the fragments counted in the square
 
@@ -118,7 +118,8 @@ def render_overlay(measurement) -> np.ndarray:
         lines.append(f"dicing: {d['count']:.1f} fragments in the sparsest 50x50 mm square (white:"
                      f" {d['whole']} whole, green, + {d['cut']} cut by its edge, yellow, at 1/2)"
                      + ("; pink: the 100 mm round the impact, kept out"
-                        if frags and frags.get("impact_exclusion") else ""))
+                        if frags and frags.get("impact_exclusion") else "")
+                     + "; gray: the pane as found, and 25 mm inside it the box searched")
     elif m.dicing:
         lines.append(f"no dicing count: {m.dicing.get('reason')}")
     lines += [f"! {w}" for w in m.warnings]
@@ -159,10 +160,13 @@ def _tint_fragments(img: np.ndarray, frags: dict) -> None:
 
 
 def _draw_dicing(img: np.ndarray, frags: dict) -> None:
-    """The dicing square (white), the box it was looked for in (gray) and the 100 mm round the
-    impact kept out (pink), in place on ``img``."""
+    """The dicing square (white), the pane's box as found and the box the square was looked
+    for in (gray, thick and thin) and the 100 mm round the impact kept out (pink), in place on
+    ``img``."""
     import cv2
 
+    x0, y0, x1, y1 = frags["pane"]
+    cv2.rectangle(img, (x0, y0), (x1 - 1, y1 - 1), SEARCHED, 2, cv2.LINE_AA)
     x0, y0, x1, y1 = (int(round(v)) for v in frags["searched"])
     cv2.rectangle(img, (x0, y0), (x1, y1), SEARCHED, 1, cv2.LINE_AA)
     if frags.get("impact_exclusion"):

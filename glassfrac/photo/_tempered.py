@@ -6,14 +6,17 @@ does not merge two fragments) that are neither on the crack map nor on a local l
 crack lines are closed along each line's own direction and the regions are cut where two
 fragments meet through a neck (a watershed of the distance to the cracks); those that touch
 the photo's border (the background around the pane, or fragments cut by the frame) are left
-out. Checked against rendered dicing photos with known fragments
-(``benchmarks/photo_dicing.py``). EN 12150-1 (fragmentation test,
-clause 8) counts the fragments in the 50 mm x 50 mm square with the fewest of them, outside a
-100 mm radius around the impact and a 25 mm band along the edges; fragments cut by the square's
-edge count as halves. Only squares on the fragmented glass are searched (GLASS_COVER of them
-where the cracks are dense, and no more than the rest over regions left out), not the
-background, a hole, or a patch whose fragments could not be told apart. With a pixel scale
-that count is reported; the size distribution is in px^2 and, with a scale, in mm^2.
+out, and so are those outside the pane's box: the fringe of regions that the threshold cuts
+out of the table just outside the pane, beyond a row or column where hardly anything is
+covered (see _pane_box); the 25 mm edge band is kept from that box (``pane_xyxy_px``).
+Checked against rendered dicing photos with known fragments (``benchmarks/photo_dicing.py``).
+EN 12150-1 (fragmentation test, clause 8) counts the fragments in the 50 mm x 50 mm square
+with the fewest of them, outside a 100 mm radius around the impact and a 25 mm band along the
+edges; fragments cut by the square's edge count as halves. Only squares on the fragmented
+glass are searched (GLASS_COVER of them where the cracks are dense, and no more than the rest
+over regions left out), not the background, a hole, or a patch whose fragments could not be
+told apart. With a pixel scale that count is reported; the size distribution is in px^2
+and, with a scale, in mm^2.
 """
 
 from __future__ import annotations
@@ -37,6 +40,12 @@ NECK_RATIO = 0.75
 NECK_SOFT = 0.5  # [working px]: keeps the ratio sensible on fragments a few pixels wide
 # Below ~3x3 px a "fragment" is a gap between two crack pixels, not glass.
 MIN_REGION_PX2 = 9  # [working px^2]
+# The pane's box is cut where its fragments cover under PANE_COVER of their median share of
+# a row or column, and beyond it under PANE_OUTSIDE, within PANE_FRINGE of the box around
+# all fragments (see _pane_box).
+PANE_COVER = 0.65
+PANE_OUTSIDE = 0.8
+PANE_FRINGE = 0.2
 
 
 def fragment_stats(cm, *, pixel_scale: float | None = None, center=None, keep=None):
@@ -44,9 +53,9 @@ def fragment_stats(cm, *, pixel_scale: float | None = None, center=None, keep=No
     [photo px]. Returns (fragments dict, dicing dict or None). With ``keep`` (a dict), what
     the overlay draws goes into it, at working resolution: ``labels`` (the fragment of each
     pixel, 0 on the cracks and on regions left out), and with a count ``square`` (x0, y0, x1,
-    y1), ``whole`` and ``cut`` (the labels of the fragments counted 1 and 1/2), ``searched``
-    (the box the square was looked for in, 25 mm inside the pane) and ``impact_exclusion``
-    ((x, y), radius) or None."""
+    y1), ``whole`` and ``cut`` (the labels of the fragments counted 1 and 1/2), ``pane`` (the
+    pane's box as found), ``searched`` (the box the square was looked for in, 25 mm inside
+    it) and ``impact_exclusion`` ((x, y), radius) or None."""
     import cv2
 
     s = cm.scale
@@ -97,6 +106,12 @@ def fragment_stats(cm, *, pixel_scale: float | None = None, center=None, keep=No
     cyi = np.clip(np.round(cents[:, 1]).astype(int), 0, h - 1)
     inner &= near[cyi, cxi] >= GLASS_DENSITY * typical
     inner[0] = False
+    # Nor is a region cut out of the fringe just outside the pane: the pane ends where its
+    # fragments stop covering the glass (see _pane_box).
+    if inner.any():
+        bx0, by0, bx1, by1 = _pane_box(inner[labels])
+        inner &= ((cents[:, 0] >= bx0) & (cents[:, 0] < bx1)
+                  & (cents[:, 1] >= by0) & (cents[:, 1] < by1))
     if keep is not None:
         keep["labels"] = np.where(inner[labels], labels, 0).astype(np.int32)
     areas_px = area[inner] / (s * s)  # back to photo pixels
@@ -117,6 +132,40 @@ def fragment_stats(cm, *, pixel_scale: float | None = None, center=None, keep=No
     left = (free > 0) & ~inner[labels] & (area[labels] >= MIN_REGION_PX2)
     return frag, _dicing(labels, inner, cents, (x0, y0, x1, y1), pixel_scale * s, center, s,
                          closed, keep, left)
+
+
+def _pane_box(on) -> tuple[int, int, int, int]:
+    """The pane's box (x0, y0, x1, y1) [working px] in ``on`` (True on the fragments kept).
+
+    Across the pane, the fragments cover a steady share of each row and column (all but the
+    cracks). Just outside it, the line threshold also cuts the noise of the table, or a
+    textured background, into regions, and some lie among enough cracks to pass for
+    fragments; the pane's edge line, where hardly anything is covered, parts them from the
+    glass. So the box around all the fragments is cut, within PANE_FRINGE of its width or
+    height, at the innermost column or row whose cover (over the box's middle half the other
+    way, and over 3 px, so that one crack line along the edge is not taken for it) is under
+    PANE_COVER of its median, where beyond it the cover is under PANE_OUTSIDE of the median.
+    A fringe covered as densely as the glass is not told apart (real photo report158: the
+    mottled paper above the pane)."""
+    ys, xs = np.nonzero(on)
+    x0, x1, y0, y1 = int(xs.min()), int(xs.max()) + 1, int(ys.min()), int(ys.max()) + 1
+    sides = []
+    for lo, hi, cover in (
+        (x0, x1, on[y0 + (y1 - y0) // 4: y1 - (y1 - y0) // 4, x0:x1].mean(axis=0)),
+        (y0, y1, on[y0:y1, x0 + (x1 - x0) // 4: x1 - (x1 - x0) // 4].mean(axis=1)),
+    ):
+        n = len(cover)
+        k = max(1, int(PANE_FRINGE * n))
+        typical = float(np.median(cover))
+        low = np.convolve(cover, np.ones(3) / 3, mode="same") < PANE_COVER * typical
+        before = np.cumsum(cover) / np.arange(1, n + 1)  # mean cover from the box's start
+        after = (np.cumsum(cover[::-1]) / np.arange(1, n + 1))[::-1]  # and to its end
+        start = np.nonzero(low[:k] & (before[:k] < PANE_OUTSIDE * typical))[0]
+        end = np.nonzero(low[n - k:] & (after[n - k:] < PANE_OUTSIDE * typical))[0]
+        sides.append((lo + (int(start[-1]) + 1 if len(start) else 0),
+                      hi - (k - int(end[0]) if len(end) else 0)))
+    (bx0, bx1), (by0, by1) = sides
+    return bx0, by0, bx1, by1
 
 
 def _split_necks(free):
@@ -229,6 +278,7 @@ def _dicing(labels, inner, cents, boxes, px_per_m, center, s, crack, keep, left)
     count = float(whole.sum() + 0.5 * (~whole).sum())
     if keep is not None:
         keep.update(square=(xi0, yi0, xi1, yi1), whole=present[whole], cut=present[~whole],
+                    pane=(int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1),
                     searched=(float(px0), float(py0), float(px1), float(py1)),
                     impact_exclusion=None if imp is None else (imp, IMPACT_EXCLUSION_M * px_per_m))
     return {
@@ -236,6 +286,7 @@ def _dicing(labels, inner, cents, boxes, px_per_m, center, s, crack, keep, left)
         "whole": int(whole.sum()),
         "cut": int((~whole).sum()),
         "square_xywh_px": [float(x / s), float(y / s), float(side / s), float(side / s)],
+        "pane_xyxy_px": [float(v / s) for v in (xs.min(), ys.min(), xs.max() + 1, ys.max() + 1)],
         "rule": "EN 12150-1: fewest fragments in a 50 x 50 mm square, 100 mm from the impact "
         "and 25 mm from the edges; cut fragments count 1/2",
     }
