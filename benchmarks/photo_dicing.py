@@ -18,6 +18,11 @@ one wide crack line); the impact error; how far the pane's box as found (from wh
 benchmarks/results/photo_dicing.json.
 
     .venv/bin/python benchmarks/photo_dicing.py [--photos 30] [--seed0 7990100] [--workers 2]
+        [--table plain|textured]
+
+With ``--table textured`` the panes lie on a mottled table (paper, cloth) and their ground edge
+photographs as a dark band, as in the real photos (the same panes and cracks as on the plain
+table); the results file's name ends in ``-textured``.
 """
 
 from __future__ import annotations
@@ -37,7 +42,8 @@ from glassfrac.photo._tempered import MIN_REGION_PX2 as MIN_AREA_PX2
 # 7990130-7990159 were first run to compare the fragment watershed's markers, 7990160-7990189
 # to compare the closing of crack pixels without a direction (session 36), 7990190-7990219 to
 # compare the square kept off regions left out (session 37), 7990250-7990279 to compare the
-# pane's box cut where the fragments' cover falls (session 38).
+# pane's box cut where the fragments' cover falls, and 7990280-7990309 to compare the plain
+# table with the textured one (session 38).
 SEED0 = 7_990_100
 LEVELS = ("easy", "medium", "hard")
 PASS_MARK = 40  # EN 12150-1 minimum for 4-12 mm glass
@@ -54,8 +60,8 @@ def _one(job):
     from glassfrac.photo import analyze
     from glassfrac.photo.synth import render_dicing, truth_dicing_count
 
-    seed, level = job
-    img, truth = render_dicing(seed=seed, level=level)
+    seed, level, table = job
+    img, truth = render_dicing(seed=seed, level=level, overrides={"table": table})
     t = time.perf_counter()
     m = analyze(img, pixel_scale=truth["px_per_mm"] * 1000.0)
     seconds = time.perf_counter() - t
@@ -151,8 +157,11 @@ def main():
     ap.add_argument("--photos", type=int, default=30)
     ap.add_argument("--seed0", type=int, default=SEED0)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--table", choices=("plain", "textured"), default="plain",
+                    help="the table under the pane: plain, or mottled (paper, cloth) with the "
+                    "pane's edge a dark band, as in the real photos")
     args = ap.parse_args()
-    jobs = [(args.seed0 + i, lv) for i in range(args.photos) for lv in LEVELS]
+    jobs = [(args.seed0 + i, lv, args.table) for i in range(args.photos) for lv in LEVELS]
     t0 = time.time()
     with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
         records = pool.map(_one, jobs, chunksize=1)
@@ -172,7 +181,9 @@ def main():
               f"{fmt(s['pane_error_px_max'])}); "
               f"{fmt(s['seconds_median'])} s")
     name = "photo_dicing" if args.seed0 == SEED0 else f"photo_dicing-seed{args.seed0}"
-    path = write_results(name, {"seed0": args.seed0, "photos": args.photos,
+    if args.table != "plain":
+        name += f"-{args.table}"
+    path = write_results(name, {"seed0": args.seed0, "photos": args.photos, "table": args.table,
                                 "seconds": round(time.time() - t0), "summary": summary,
                                 "records": records})
     print(f"wrote {path}")

@@ -227,6 +227,25 @@ def test_dicing_count_rule_on_a_known_square(dicing):
     assert truth_dicing_count(t, [100, 100, 60, 60]) == whole + 0.5 * cut
 
 
+def test_dicing_on_a_textured_table(dicing):
+    # The same pane and cracks, on a mottled table, with its ground edge a dark band.
+    from glassfrac.photo.synth import render_dicing
+
+    img, t = dicing
+    tex, t2 = render_dicing(seed=11, level="medium", size=(384, 512),
+                            overrides={"table": "textured"})
+    assert t2 == t
+    x, y, w, h = (int(round(v)) for v in t["pane_xywh_px"])
+    g, g2 = img.astype(float).mean(-1), tex.astype(float).mean(-1)
+    inside = (slice(y + 4, y + h - 4), slice(x + 4, x + w - 4))
+    assert np.abs(g2[inside] - g[inside]).mean() < 1.0  # the glass as on the plain table
+    table = np.ones(g.shape, bool)
+    table[max(0, y - 4):y + h + 4, max(0, x - 4):x + w + 4] = False
+    assert g2[table].std() > g[table].std() + 4  # the table mottled
+    edge = np.r_[g2[y + 1, x + 8:x + w - 8], g2[y + 8:y + h - 8, x + 1]]  # the ground edge
+    assert np.median(edge) < np.median(g2[inside]) - 15
+
+
 def test_dicing_bad_arguments():
     from glassfrac.photo.synth import render_dicing
 
@@ -234,3 +253,5 @@ def test_dicing_bad_arguments():
         render_dicing(seed=0, level="extreme")
     with pytest.raises(GlassfracError, match="size must be"):
         render_dicing(seed=0, size=(32, 512))
+    with pytest.raises(GlassfracError, match="table must be 'plain' or 'textured', got 'wood'"):
+        render_dicing(seed=0, overrides={"table": "wood"})

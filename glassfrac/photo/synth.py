@@ -616,7 +616,9 @@ def handmade_star(
 # 60% of the photos); ``chips``: flakes missing at crack junctions, per 1000 fragments;
 # ``tint``: the spread of each fragment's own brightness (fragments tilt a little and catch
 # the light differently); ``spacing_mm``: of the radial cracks; ``aspect``: fragment length
-# along them over that spacing.
+# along them over that spacing. Not in the levels, an override: ``table="textured"`` puts the
+# pane on a mottled table (paper, cloth), with its ground edge a dark band, as in the real
+# photos; the pane and its cracks are drawn as on the plain table.
 DICING_LEVELS: dict[str, dict[str, Any]] = {
     "easy": dict(
         polarity="dark", contrast=(0.35, 0.55), width=(1.2, 2.0), gaps=0.0, chips=0,
@@ -717,6 +719,18 @@ def _dicing_network(rng, W: float, H: float, imp, spacing: float, aspect: float,
     return lines
 
 
+def _mottle(rng, size) -> np.ndarray:
+    """A mottled table top (paper, cloth) [gray levels, about zero mean]: white noise
+    smoothed at 1, 2, 4 and 6 px, each as strong, summed to a spread of 0.03-0.08."""
+    import cv2
+
+    out = np.zeros(size, np.float32)
+    for sigma in (1.0, 2.0, 4.0, 6.0):  # each scale as strong as the others
+        g = cv2.GaussianBlur(rng.normal(0, 1, size).astype(np.float32), (0, 0), sigma)
+        out += g / float(g.std() + 1e-9)
+    return out * (rng.uniform(0.03, 0.08) / float(out.std() + 1e-9))
+
+
 def _point_at(pts, cum, at: float) -> np.ndarray:
     """The point at arc length ``at`` along the polyline ``pts`` (``cum``: its arc lengths)."""
     return np.array([np.interp(at, cum, pts[:, 0]), np.interp(at, cum, pts[:, 1])])
@@ -770,9 +784,10 @@ def render_dicing(
     the glass on a light box, or lighter on a dark one, broken into stretches, with chips,
     fragments of slightly different brightness, uneven light, blur, noise and JPEG. ``seed``
     fixes every random choice; ``level`` is one of :data:`DICING_LEVELS`; ``size`` is (rows,
-    cols) [px]. Returns ``(image, truth)``: ``image`` uint8 (rows, cols, 3) RGB; ``truth`` a
-    dict with ``center_xy`` (the impact [px]), ``px_per_mm``, ``pane_xywh_px``,
-    ``fragments_px`` (every fragment's outline [px]), ``n_fragments`` and
+    cols) [px]; ``overrides`` replaces entries of the level (and ``table="textured"`` puts the
+    pane on a mottled table, see DICING_LEVELS). Returns ``(image, truth)``: ``image`` uint8
+    (rows, cols, 3) RGB; ``truth`` a dict with ``center_xy`` (the impact [px]), ``px_per_mm``,
+    ``pane_xywh_px``, ``fragments_px`` (every fragment's outline [px]), ``n_fragments`` and
     ``fragment_area_px2`` (p10, median, p90) of the fragments wholly inside the photo,
     ``dicing_count`` and ``dicing_square_xywh_px`` (EN 12150-1: the 50 mm x 50 mm square with
     the fewest fragments, 100 mm from the impact and 25 mm from the edges, searched on a
@@ -789,6 +804,8 @@ def render_dicing(
         raise GlassfracError(f"size must be (rows, cols) of at least 64 px each, got {size!r}")
     cfg = dict(DICING_LEVELS[level])
     cfg.update(overrides or {})
+    if cfg.get("table", "plain") not in ("plain", "textured"):
+        raise GlassfracError(f"table must be 'plain' or 'textured', got {cfg['table']!r}")
     rng = np.random.default_rng(seed)
     h, w = int(size[0]), int(size[1])
 
@@ -814,6 +831,8 @@ def render_dicing(
     base = rng.uniform(0.7, 0.92) if dark_cracks else rng.uniform(0.08, 0.3)
     table = rng.uniform(0.3, 0.6)
     img = np.full((h, w), table, np.float32)
+    if cfg.get("table", "plain") == "textured":
+        img = img + _mottle(np.random.default_rng([int(seed), 1]), (h, w))
     pane_px = np.round(np.array([ox, oy, ox + W * ppm, oy + H * ppm]) * 16).astype(np.int32)
     tint = np.zeros((h, w), np.float32)
     spread = _uniform(rng, cfg["tint"])
@@ -824,6 +843,13 @@ def render_dicing(
     inside = np.zeros((h, w), np.uint8)
     cv2.rectangle(inside, tuple(pane_px[:2]), tuple(pane_px[2:]), 1, -1, cv2.LINE_8, shift=4)
     img = np.where(inside > 0, tint, img)
+    if cfg.get("table", "plain") == "textured":
+        # The pane's ground edge photographs as a dark band (all five real photos show it).
+        er = np.random.default_rng([int(seed), 2])
+        band = np.zeros((h, w), np.uint8)
+        cv2.rectangle(band, tuple(pane_px[:2]), tuple(pane_px[2:]), 255,
+                      int(er.integers(2, 4)), cv2.LINE_AA, shift=4)
+        img = img - er.uniform(0.1, 0.25) * band.astype(np.float32) / 255.0
 
     # --- cracks: broken thin lines, and chips at their junctions -------------------------
     layer = np.zeros((h, w), np.uint8)
