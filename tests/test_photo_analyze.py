@@ -694,6 +694,25 @@ def test_dicing_edge_band_is_kept_from_the_pane_not_the_fringe():
     assert rows.min() / s >= y - 5 and rows.max() / s <= y + h + 5
 
 
+@pytest.mark.parametrize("seed", [964676, 964677])  # dark cracks, light cracks
+def test_pane_box_follows_the_ground_edge_over_a_mottled_table(seed):
+    # A pane on a mottled table (paper, cloth), its ground edge a dark band: the table is cut
+    # into regions as densely as the glass, so the fragments' cover does not part them
+    # (30-55 px off without the edge line); the straight ground edge does.
+    from glassfrac.photo.synth import render_dicing
+
+    img, t = render_dicing(seed=seed, level="medium", size=(384, 512),
+                           overrides={"table": "textured"})
+    m = analyze(img, pixel_scale=t["px_per_mm"] * 1000.0, keep_debug=True)
+    x, y, w, h = t["pane_xywh_px"]
+    pane = m.dicing["pane_xyxy_px"]
+    assert np.abs(np.subtract(pane, [x, y, x + w, y + h])).max() < 4, pane
+    rows, cols = np.nonzero(m.debug["fragments"]["labels"])
+    s = m.working_scale
+    assert cols.min() / s >= x - 5 and cols.max() / s <= x + w + 5
+    assert rows.min() / s >= y - 5 and rows.max() / s <= y + h + 5
+
+
 @pytest.fixture(scope="module", params=["dark", "light"])
 def tempered_pane(request):
     """A rendered tempered pane with known fragments (synth.render_dicing), its cracks darker

@@ -8,7 +8,9 @@ fragments meet through a neck (a watershed of the distance to the cracks); those
 the photo's border (the background around the pane, or fragments cut by the frame) are left
 out, and so are those outside the pane's box: the fringe of regions that the threshold cuts
 out of the table just outside the pane, beyond a row or column where hardly anything is
-covered (see _pane_box); the 25 mm edge band is kept from that box (``pane_xyxy_px``).
+covered (see _pane_box), or beyond the pane's straight ground edge where it shows (a mottled
+table is cut as densely as the glass; see _edge_cut); the 25 mm edge band is kept from that
+box (``pane_xyxy_px``).
 Checked against rendered dicing photos with known fragments (``benchmarks/photo_dicing.py``).
 EN 12150-1 (fragmentation test, clause 8) counts the fragments in the 50 mm x 50 mm square
 with the fewest of them, outside a 100 mm radius around the impact and a 25 mm band along the
@@ -46,6 +48,12 @@ MIN_REGION_PX2 = 9  # [working px^2]
 PANE_COVER = 0.65
 PANE_OUTSIDE = 0.8
 PANE_FRINGE = 0.2
+# The pane's ground edge: a straight line darker (or lighter) than either side of it, by
+# EDGE_DIP [gray, 0-1] over 3/4 of its length, at most EDGE_SLOPE off the photo's axes, where
+# the fragments cover under EDGE_COVER of their median (see _edge_cut).
+EDGE_DIP = 0.018
+EDGE_SLOPE = 0.06
+EDGE_COVER = 0.8
 
 
 def fragment_stats(cm, *, pixel_scale: float | None = None, center=None, keep=None):
@@ -109,7 +117,7 @@ def fragment_stats(cm, *, pixel_scale: float | None = None, center=None, keep=No
     # Nor is a region cut out of the fringe just outside the pane: the pane ends where its
     # fragments stop covering the glass (see _pane_box).
     if inner.any():
-        bx0, by0, bx1, by1 = _pane_box(inner[labels])
+        bx0, by0, bx1, by1 = _edge_cut(cm.gray, _pane_box(inner[labels]), inner[labels])
         inner &= ((cents[:, 0] >= bx0) & (cents[:, 0] < bx1)
                   & (cents[:, 1] >= by0) & (cents[:, 1] < by1))
     if keep is not None:
@@ -166,6 +174,71 @@ def _pane_box(on) -> tuple[int, int, int, int]:
                       hi - (k - int(end[0]) if len(end) else 0)))
     (bx0, bx1), (by0, by1) = sides
     return bx0, by0, bx1, by1
+
+
+def _edge_cut(gray, box, on) -> tuple[int, int, int, int]:
+    """``box`` (x0, y0, x1, y1) [working px] cut further on each side where the pane's ground
+    edge shows: a regular fringe (a mottled table, paper, cloth) is cut into regions as densely
+    as the glass and stays in the box of _pane_box, but all five real photos show the pane's
+    edge as a straight dark band. On each side, lines within EDGE_SLOPE of the photo's axis are
+    scored by how much darker (or lighter) than either side of them they are (a top-hat of the
+    median along each eighth of the line, at half the working resolution, 7 px wide), over 3/4
+    of the eighths; the box is cut at the outermost line scoring EDGE_DIP or more, from the
+    photo's border to PANE_FRINGE inside the fragments' box, where the fragments ``on`` cover
+    under EDGE_COVER of their median (on plain tables, without that test, the cut fell up to
+    150 px inside the pane, on lines across which the fragments lay as elsewhere)."""
+    import cv2
+
+    g = cv2.resize(gray.astype(np.float32), None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA)
+    ys, xs = np.nonzero(on)
+    fx0, fy0, fx1, fy1 = int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1
+    wh, ww = on.shape
+    out = list(box)
+    kern = cv2.getStructuringElement(cv2.MORPH_RECT, (7, 1))
+    for side in "LRTB":
+        across = side in "LR"
+        a, o = (g, on) if across else (g.T, on.T)
+        if side in "RB":
+            a, o = a[:, ::-1], o[:, ::-1]
+        a = np.ascontiguousarray(a)
+        lo, hi = (fx0, fx1) if across else (fy0, fy1)  # the fragments' box across the line
+        ra, rb = (fy0, fy1) if across else (fx0, fx1)  # and along it
+        outer = lo if side in "LT" else (ww if across else wh) - hi
+        n = int(min(a.shape[1] // 2, (outer + PANE_FRINGE * (hi - lo)) / 2))
+        if n < 8:
+            continue
+        rows = np.arange(int(0.1 * a.shape[0]), int(0.9 * a.shape[0])).astype(np.float32)
+        offs = np.arange(n, dtype=np.float32)
+        my = np.repeat(rows[:, None], n, 1)
+        score = np.zeros(n, np.float32)
+        for b in np.arange(-EDGE_SLOPE, EDGE_SLOPE + 1e-9, 2.0 / len(rows)):
+            mx = (offs[None, :] + b * (rows - a.shape[0] / 2)[:, None]).astype(np.float32)
+            line = cv2.remap(a, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            med = np.stack([np.median(c, axis=0) for c in np.array_split(line, 8)])
+            dark = cv2.morphologyEx(med, cv2.MORPH_CLOSE, kern) - med
+            light = med - cv2.morphologyEx(med, cv2.MORPH_OPEN, kern)
+            score = np.maximum(score, np.maximum(np.percentile(dark, 25, axis=0),
+                                                 np.percentile(light, 25, axis=0)))
+        score[:3] = 0  # the photo's own border
+        peak = ((score >= EDGE_DIP) & (score >= np.r_[0, score[:-1]])
+                & (score >= np.r_[score[1:], 0]))
+        cover = o[ra + (rb - ra) // 4: rb - (rb - ra) // 4].mean(axis=0)
+        cover = np.convolve(cover, np.ones(3) / 3, mode="same")
+        span = cover[lo:hi] if side in "LT" else cover[o.shape[1] - hi:o.shape[1] - lo]
+        typical = float(np.median(span))
+        for i in np.nonzero(peak)[0]:
+            if cover[max(0, 2 * i - 2):2 * i + 4].min() < EDGE_COVER * typical:
+                k = 2 * int(i) + 1  # [working px] from the photo's border
+                if side == "L":
+                    out[0] = max(out[0], k)
+                elif side == "R":
+                    out[2] = min(out[2], ww - k)
+                elif side == "T":
+                    out[1] = max(out[1], k)
+                else:
+                    out[3] = min(out[3], wh - k)
+                break
+    return out[0], out[1], out[2], out[3]
 
 
 def _split_necks(free):
