@@ -178,7 +178,7 @@ def _pane_box(on) -> tuple[int, int, int, int]:
 
 def _edge_cut(gray, box, on) -> tuple[int, int, int, int]:
     """``box`` (x0, y0, x1, y1) [working px] cut further on each side where the pane's ground
-    edge shows: a regular fringe (a mottled table, paper, cloth) is cut into regions as densely
+    edge shows: a textured fringe (a mottled table, paper, cloth) is cut into regions as densely
     as the glass and stays in the box of _pane_box, but all five real photos show the pane's
     edge as a straight dark band. On each side, lines within EDGE_SLOPE of the photo's axis are
     scored by how much darker (or lighter) than either side of them they are (a top-hat of the
