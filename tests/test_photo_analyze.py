@@ -713,6 +713,87 @@ def test_pane_box_follows_the_ground_edge_over_a_mottled_table(seed):
     assert rows.min() / s >= y - 5 and rows.max() / s <= y + h + 5
 
 
+@pytest.mark.parametrize("seed, level, table, off", [
+    # a plain table: a straight crack line 121 px inside the glass, where the fragments'
+    # cover dips, was taken for the ground edge; with a bare strip round the pane it is not
+    # looked for
+    (7990259, "medium", "plain", 8),
+    # a mottled table: the regions that touch the photo's border are left out, so the cover
+    # is low along it and a mottle line there was taken for the edge (69 px off); the edge
+    # (a step from the dark cloth to the table) lies beyond the covered fringe
+    (7990280, "medium", "textured", 5),
+])
+def test_the_ground_edge_is_looked_for_beyond_the_fringe_only(seed, level, table, off):
+    from glassfrac.photo.synth import render_dicing
+
+    img, t = render_dicing(seed=seed, level=level, overrides={"table": table})
+    m = analyze(img, pixel_scale=t["px_per_mm"] * 1000.0)
+    x, y, w, h = t["pane_xywh_px"]
+    pane = m.dicing["pane_xyxy_px"]
+    assert np.abs(np.subtract(pane, [x, y, x + w, y + h])).max() < off, pane
+    assert m.fragments["pane_at_border"] == []
+    assert not any("--pane" in w for w in m.warnings)
+
+
+def test_fragments_that_run_to_the_border_are_flagged():
+    # A mottled table whose fringe above the pane is wider than the edge is looked for in
+    # (a fifth of the box): the pane's box takes it in, and the record and a warning say so.
+    from glassfrac.photo.synth import render_dicing
+
+    img, t = render_dicing(seed=7990309, level="medium", overrides={"table": "textured"})
+    m = analyze(img, pixel_scale=t["px_per_mm"] * 1000.0)
+    assert "top" in m.fragments["pane_at_border"]
+    assert any("run to the photo's" in w and "--pane X0,Y0,X1,Y1" in w for w in m.warnings)
+
+
+def test_a_pane_given_is_where_the_fragments_are_counted():
+    # A pane on a mottled table whose ground edge the analysis does not find (light cracks
+    # on a dark cloth: the box found runs 51 px onto the table). Given, the pane is where the
+    # fragments are kept and the square searched for, 25 mm inside it.
+    from glassfrac.photo.synth import render_dicing
+
+    img, t = render_dicing(seed=964701, level="medium", size=(384, 512),
+                           overrides={"table": "textured"})
+    x, y, w, h = t["pane_xywh_px"]
+    box = (x, y, x + w, y + h)
+    scale = t["px_per_mm"] * 1000.0
+    found = analyze(img, pixel_scale=scale)
+    assert not found.pane_given
+    assert np.abs(np.subtract(found.dicing["pane_xyxy_px"], box)).max() > 30  # the table's in
+    m = analyze(img, pixel_scale=scale, pane=box, keep_debug=True)
+    assert m.pane_given and m.to_dict()["pane_given"] is True
+    assert np.allclose(m.dicing["pane_xyxy_px"], box)
+    keep, s = m.debug["fragments"], m.working_scale
+    e = 25 * t["px_per_mm"]
+    assert np.abs(np.array(keep["searched"]) / s - [x + e, y + e, x + w - e, y + h - e]).max() < 2
+    rows, cols = np.nonzero(keep["labels"])
+    assert cols.min() / s >= x - 5 and cols.max() / s <= x + w + 5
+    assert rows.min() / s >= y - 5 and rows.max() / s <= y + h + 5
+    from glassfrac.photo._overlay import SEARCHED, render_overlay
+
+    pic = render_overlay(m).astype(int)  # the gray outline where the pane was given
+    x0, y0, x1, y1 = (int(round(v * s)) for v in box)
+    rim = np.concatenate([pic[y0, x0:x1], pic[y1 - 1, x0:x1], pic[y0:y1, x0], pic[y0:y1, x1 - 1]])
+    assert (np.abs(rim - SEARCHED).max(-1) <= 40).mean() > 0.9
+    # Without a pixel scale, the fragments are still counted in the pane given.
+    bare = analyze(img, pane=box)
+    assert bare.dicing is None and bare.fragments["count"] == m.fragments["count"]
+
+
+@pytest.mark.parametrize("pane, match", [
+    ((10, 20, 30), "four numbers"),
+    (("a", 1, 2, 3), "four numbers"),
+    ((0, 0, float("nan"), 50), "finite"),
+    ((50, 10, 40, 100), "x0 < x1"),
+    ((0, 0, 100, 10_000), "not a box inside"),
+    ((-1, 0, 100, 100), "not a box inside"),
+])
+def test_a_bad_pane_is_refused(easy, pane, match):
+    img, _ = easy
+    with pytest.raises(GlassfracError, match=match):
+        analyze(img, pane=pane)
+
+
 @pytest.fixture(scope="module", params=["dark", "light"])
 def tempered_pane(request):
     """A rendered tempered pane with known fragments (synth.render_dicing), its cracks darker

@@ -88,6 +88,36 @@ def test_bad_flags(photo):
     assert res.exit_code == 2
     res = CliRunner().invoke(cli, ["analyze", str(path), "--px-per-mm", "inf"])
     assert res.exit_code == 2 and "a finite number > 0 px/mm, got inf" in res.stderr
+    res = CliRunner().invoke(cli, ["analyze", str(path), "--pane", "1,2,3"])
+    assert res.exit_code == 2 and "X0,Y0,X1,Y1" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_a_pane_given_on_the_command_line(tmp_path, photo):
+    # Inside the photo it is where the fragments are counted; outside one photo of the call,
+    # that one is an error and the others are still analysed (a "fragments" record without a
+    # pixel scale: a pane given asks for them).
+    from glassfrac.photo.synth import render_dicing
+
+    img, t = render_dicing(seed=11, level="easy", size=(384, 512))
+    small = tmp_path / "pane.png"
+    cv2.imwrite(str(small), img[:, :, ::-1])
+    x, y, w, h = t["pane_xywh_px"]
+    pane = f"{x:.1f},{y:.1f},{x + w:.1f},{y + h:.1f}"
+    args = ["analyze", str(small), "--px-per-mm", f"{t['px_per_mm']:.4f}", "--pane", pane]
+    res = CliRunner().invoke(cli, args + ["--json"])
+    assert res.exit_code == 0, res.output
+    rec = json.loads(res.stdout)
+    assert rec["pane_given"] is True
+    assert max(abs(a - b) for a, b in zip(rec["dicing"]["pane_xyxy_px"],
+                                          (x, y, x + w, y + h))) < 0.1
+    star, _ = photo  # 480 x 360 px: a pane reaching x = 500 fits the 512 px wide one only
+    res = CliRunner().invoke(cli, ["analyze", str(star), str(small), "--pane", "10,10,500,370",
+                                   "--json"])
+    assert res.exit_code == 2
+    recs = json.loads(res.stdout)
+    assert "not a box inside the 480 x 360 px photo" in recs[0]["error"]
+    assert recs[1]["pane_given"] is True and "fragments" in recs[1]
+    assert "Traceback" not in res.stderr
 
 
 def test_a_photo_without_a_star_is_reported_not_counted(tmp_path):

@@ -11,28 +11,33 @@ import click
 from .._errors import GlassfracError
 
 
-def _center(ctx, param, value):
-    if value is None:
-        return None
-    parts = value.split(",")
-    try:
-        if len(parts) != 2:
-            raise ValueError
-        return (float(parts[0]), float(parts[1]))
-    except ValueError:
-        raise click.BadParameter(
-            f"expected X,Y in pixels such as '812,604', got {value!r}", param_hint="--center"
-        ) from None
+def _numbers(n: int, what: str, example: str):
+    """A click callback parsing ``n`` comma-separated numbers (``what``, like ``example``)."""
+
+    def parse(ctx, param, value):
+        if value is None:
+            return None
+        parts = value.split(",")
+        try:
+            if len(parts) != n:
+                raise ValueError
+            return tuple(float(v) for v in parts)
+        except ValueError:
+            raise click.BadParameter(f"expected {what} such as {example!r}, got {value!r}",
+                                     param_hint=param.opts[0]) from None
+
+    return parse
 
 
-def _one(path: str, center, pixel_scale, overlay: Path | None):
+def _one(path: str, center, pixel_scale, pane, overlay: Path | None):
     """Analyse one photo (and write its overlay at ``overlay``): a bad file, a failure to
     write the overlay, or any other failure becomes a record with an ``error``, not an
     exception, so that the other photos of the call are still analysed and reported."""
     from ..photo import analyze, write_overlay
 
     try:
-        m = analyze(path, center=center, pixel_scale=pixel_scale, keep_debug=overlay is not None)
+        m = analyze(path, center=center, pixel_scale=pixel_scale, pane=pane,
+                    keep_debug=overlay is not None)
     except GlassfracError as e:
         return {"file": path, "found": False, "error": str(e), "reason": str(e)}, True
     except MemoryError:
@@ -90,13 +95,17 @@ def _tempered_line(rec: dict) -> str:
 
 @click.command("analyze")
 @click.argument("photos", nargs=-1, required=True)
-@click.option("--center", callback=_center, help="Impact point X,Y in pixels (x right, y down).")
+@click.option("--center", callback=_numbers(2, "X,Y in pixels", "812,604"), help="Impact point X,Y in pixels (x right, y down).")
 @click.option("--px-per-mm", type=float, help="Pixel scale of the photos [px/mm] (tempered dicing).")
+@click.option("--pane", callback=_numbers(4, "X0,Y0,X1,Y1 in pixels (the pane's top-left "
+                                                 "and bottom-right corners)", "40,32,980,710"),
+              help="The pane's box X0,Y0,X1,Y1 in pixels (tempered glass: fragments are counted "
+              "in it; found from them when not given).")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON (a list for several photos).")
 @click.option("--overlay", "overlay_dir", type=click.Path(file_okay=False),
               help="Folder to write <photo>_overlay.png debug pictures into (created).")
 @click.option("--workers", type=int, default=1, show_default=True, help="Photos analysed in parallel.")
-def analyze_cmd(photos, center, px_per_mm, as_json, overlay_dir, workers):
+def analyze_cmd(photos, center, px_per_mm, pane, as_json, overlay_dir, workers):
     """Measure radial cracks, crossing profile, rings and the crushed zone in PHOTO files."""
     from concurrent.futures import ThreadPoolExecutor
 
@@ -111,7 +120,7 @@ def analyze_cmd(photos, center, px_per_mm, as_json, overlay_dir, workers):
     # OpenCV and NumPy release the GIL in their heavy loops, so threads share the cores.
     overlays = _overlay_paths(photos, overlay_dir)
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        results = list(pool.map(lambda p, o: _one(p, center, scale, o), photos, overlays))
+        results = list(pool.map(lambda p, o: _one(p, center, scale, pane, o), photos, overlays))
     failed = 0
     for rec, bad in results:
         if bad:

@@ -194,7 +194,8 @@ class Measurement:
     rings are ellipses (see _count.SQUASH_GAIN), their long semi-axes: ``ring_axis_ratio`` is
     then their short axis over their long one (1: circles) and ``ring_axis_deg`` the short
     axis's direction (degrees from x right towards y down); both are None without rings.
-    Tempered-glass results (``fragments``, ``dicing``) are present when asked for. ``debug``
+    Tempered-glass results (``fragments``, ``dicing``) are present when asked for;
+    ``pane_given`` says whether the pane's box they were measured in was given. ``debug``
     holds the working-resolution maps for the overlay and is not part of :meth:`to_dict`.
     With ``found`` False, ``reason`` says why, and every figure that belongs to a star is None
     or empty: ``center_xy``, ``center_support``, ``n_radial``, ``n_radial_interval``, the
@@ -213,6 +214,7 @@ class Measurement:
     center_xy: tuple[float, float] | None = None
     center_given: bool = False
     center_support: float | None = None
+    pane_given: bool = False
     n_radial: int | None = None
     n_radial_interval: tuple[int, int] | None = None
     n_rings: int | None = None
@@ -236,6 +238,7 @@ class Measurement:
     # The working-resolution crack map while analyze decides on a second resolution.
     _crack_map: Any = dataclasses.field(default=None, repr=False, compare=False)
     _fragments_wanted: bool = dataclasses.field(default=False, repr=False, compare=False)
+    _pane: Any = dataclasses.field(default=None, repr=False, compare=False)  # given [photo px]
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON record of ``glassfrac analyze --json``."""
@@ -246,6 +249,7 @@ class Measurement:
             "center_xy": None if self.center_xy is None else [round(float(v), 2) for v in self.center_xy],
             "center_given": self.center_given,
             "center_support": None if self.center_support is None else round(self.center_support, 3),
+            "pane_given": self.pane_given,
             "n_radial": self.n_radial,
             "n_radial_interval": None if self.n_radial_interval is None else list(self.n_radial_interval),
             "n_rings": self.n_rings,
@@ -283,6 +287,7 @@ def analyze(
     center: tuple[float, float] | None = None,
     pixel_scale: float | None = None,
     tempered: bool | None = None,
+    pane: tuple[float, float, float, float] | None = None,
     max_side: int | None = None,
     file: str | None = None,
     keep_debug: bool = False,
@@ -305,7 +310,7 @@ def analyze(
     if isinstance(image, (str, Path)):
         file = str(image) if file is None else file
         image, notes = read_image(image)
-    kw = dict(center=center, pixel_scale=pixel_scale, tempered=tempered, file=file,
+    kw = dict(center=center, pixel_scale=pixel_scale, tempered=tempered, pane=pane, file=file,
               keep_debug=keep_debug)
     # BLAS on one thread: the analysis runs its independent pieces in threads of its own
     # (glassfrac.photo._pool), and its few small matrix products (the centre's votes, a
@@ -451,7 +456,31 @@ def _support(m: Measurement, center) -> float:
     return _radial_support(m)
 
 
-def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug,
+def _and(words: list[str]) -> str:
+    """``["left", "top", "right"]`` as "left, top and right"."""
+    return words[0] if len(words) == 1 else ", ".join(words[:-1]) + " and " + words[-1]
+
+
+def _checked_pane(pane, w: int, h: int) -> tuple[float, float, float, float]:
+    """``pane`` (x0, y0, x1, y1) [photo px] as four floats, or a GlassfracError that says
+    what is wrong with it in a ``w`` x ``h`` px photo."""
+    try:
+        x0, y0, x1, y1 = (float(v) for v in pane)
+    except (TypeError, ValueError):
+        raise GlassfracError(
+            f"pane must be four numbers x0, y0, x1, y1 [px] (its top-left and bottom-right "
+            f"corners), got {pane!r}") from None
+    if not all(math.isfinite(v) for v in (x0, y0, x1, y1)):
+        raise GlassfracError(f"pane ({x0:g}, {y0:g}, {x1:g}, {y1:g}) must be finite numbers of px")
+    if not (0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h):
+        raise GlassfracError(
+            f"pane ({x0:g}, {y0:g}, {x1:g}, {y1:g}) px is not a box inside the {w} x {h} px "
+            f"photo: give x0,y0,x1,y1 in pixels from the top-left corner, with x0 < x1 <= {w} "
+            f"and y0 < y1 <= {h}")
+    return x0, y0, x1, y1
+
+
+def _analyze(image, *, center, pixel_scale, tempered, pane, max_side, file, keep_debug,
              floor: float | None = None, responses=None) -> Measurement:
     """:func:`analyze` at one working resolution (``max_side``, default MAX_SIDE)."""
     from ._cracks import HIGH_FLOOR, MAX_SIDE, crack_map, weber, working_gray
@@ -470,8 +499,10 @@ def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug
                 f"center ({cx:g}, {cy:g}) px is outside the {w0} x {h0} px photo; give x,y in "
                 f"pixels from the top-left corner"
             )
+    if pane is not None:
+        pane = _checked_pane(pane, w0, h0)
     m = Measurement(file=file, found=False, image_size=(h0, w0), pixel_scale=pixel_scale,
-                    center_given=center is not None)
+                    center_given=center is not None, pane_given=pane is not None, _pane=pane)
     if min(h0, w0) < MIN_PHOTO_SIDE:
         m.reason = (
             f"the photo is only {w0} x {h0} px: too small to see cracks in (its short side must "
@@ -494,7 +525,8 @@ def _analyze(image, *, center, pixel_scale, tempered, max_side, file, keep_debug
         return _done(m, t0)
     # Fragments are measured when the analysis is done (see _done), once the impact is known:
     # EN 12150-1 keeps its 100 mm round it out of the dicing count.
-    m._fragments_wanted = bool(tempered or (tempered is None and pixel_scale is not None))
+    m._fragments_wanted = bool(tempered or (tempered is None and (pixel_scale is not None
+                                                                  or pane is not None)))
     others = []  # other impacts' centres (see SECOND_PROMINENCE)
     if center is None:
         c = find_center(cm.crests, cm.ux, cm.uy, support_from=cm.skeleton)
@@ -718,7 +750,15 @@ def _done(m: Measurement, t0: float) -> Measurement:
         if m.debug is not None:
             keep = m.debug["fragments"] = {}
         m.fragments, m.dicing = fragment_stats(m._crack_map, pixel_scale=m.pixel_scale,
-                                               center=impact, keep=keep)
+                                               center=impact, keep=keep, pane=m._pane)
+        sides = m.fragments.get("pane_at_border")
+        if sides:
+            m.warnings.append(
+                f"the fragments run to the photo's {_and(sides)} edge{'s' * (len(sides) > 1)}: "
+                "either the pane runs past the photo there, or a textured background (a "
+                "mottled table, paper) was cut into regions like the glass and taken for it; "
+                "check the gray outline of the pane on the overlay, and give --pane "
+                "X0,Y0,X1,Y1 (or crop the photo to the pane) if it takes in the background")
         if m.dicing is not None and m.dicing.get("count") is not None and impact is None:
             m.warnings.append(
                 "the impact was not located, so the dicing count's square may lie within "

@@ -119,7 +119,8 @@ def render_overlay(measurement) -> np.ndarray:
                      f" {d['whole']} whole, green, + {d['cut']} cut by its edge, yellow, at 1/2)"
                      + ("; pink: the 100 mm round the impact, kept out"
                         if frags and frags.get("impact_exclusion") else "")
-                     + "; gray: the pane as found, and 25 mm inside it the box searched")
+                     + "; gray: the pane as " + ("given" if m.pane_given else "found")
+                     + ", and 25 mm inside it the box searched")
     elif m.dicing:
         lines.append(f"no dicing count: {m.dicing.get('reason')}")
     lines += [f"! {w}" for w in m.warnings]

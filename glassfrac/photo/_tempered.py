@@ -10,7 +10,7 @@ out, and so are those outside the pane's box: the fringe of regions that the thr
 out of the table just outside the pane, beyond a row or column where hardly anything is
 covered (see _pane_box), or beyond the pane's straight ground edge where it shows (a mottled
 table is cut as densely as the glass; see _edge_cut); the 25 mm edge band is kept from that
-box (``pane_xyxy_px``).
+box (``pane_xyxy_px``), or from the pane's box where it is given.
 Checked against rendered dicing photos with known fragments (``benchmarks/photo_dicing.py``).
 EN 12150-1 (fragmentation test, clause 8) counts the fragments in the 50 mm x 50 mm square
 with the fewest of them, outside a 100 mm radius around the impact and a 25 mm band along the
@@ -54,11 +54,28 @@ PANE_FRINGE = 0.2
 EDGE_DIP = 0.018
 EDGE_SLOPE = 0.06
 EDGE_COVER = 0.8
+# It is looked for only on the sides where the fragments run to within EDGE_NEAR of the photo's
+# width or height of its border, as a textured fringe does (the line threshold cuts it up
+# everywhere); a pane on a plain table has a bare strip round it, and is cut by _pane_box.
+EDGE_NEAR = 0.02
+# Where the cover outside the line found is under EDGE_BARE of the median (the photo's border,
+# whose regions are left out), the edge is looked for further in: a line darker or lighter than
+# both sides by 2 EDGE_DIP, or a step of EDGE_STEP from one side to the other, where the cover
+# dips under EDGE_EMPTY, beyond a fringe covered EDGE_FRINGE of the median or more.
+EDGE_BARE = 0.3
+EDGE_STEP = 0.15
+EDGE_EMPTY = 0.5
+EDGE_FRINGE = 0.5
 
 
-def fragment_stats(cm, *, pixel_scale: float | None = None, center=None, keep=None):
+def fragment_stats(cm, *, pixel_scale: float | None = None, center=None, keep=None,
+                   pane=None):
     """Fragment statistics of a crack map; ``pixel_scale`` [photo px/m], ``center`` (x, y)
-    [photo px]. Returns (fragments dict, dicing dict or None). With ``keep`` (a dict), what
+    [photo px], ``pane`` the pane's box (x0, y0, x1, y1) [photo px] (found from the
+    fragments when None: see _pane_box and _edge_cut). Returns (fragments dict, dicing dict
+    or None); the fragments' ``pane_at_border`` names the sides of a pane's box found where
+    the fragments kept run to within EDGE_NEAR of the photo's border (the pane runs past the
+    photo there, or a textured background is taken for glass). With ``keep`` (a dict), what
     the overlay draws goes into it, at working resolution: ``labels`` (the fragment of each
     pixel, 0 on the cracks and on regions left out), and with a count ``square`` (x0, y0, x1,
     y1), ``whole`` and ``cut`` (the labels of the fragments counted 1 and 1/2), ``pane`` (the
@@ -116,14 +133,25 @@ def fragment_stats(cm, *, pixel_scale: float | None = None, center=None, keep=No
     inner[0] = False
     # Nor is a region cut out of the fringe just outside the pane: the pane ends where its
     # fragments stop covering the glass (see _pane_box).
-    if inner.any():
-        bx0, by0, bx1, by1 = _edge_cut(cm.gray, _pane_box(inner[labels]), inner[labels])
+    box = None
+    if pane is not None:
+        box = tuple(float(v) * s for v in pane)
+    elif inner.any():
+        box = _edge_cut(cm.gray, _pane_box(inner[labels]), inner[labels])
+    at_border = []  # the sides of the pane's box found that the photo's border bounds
+    if box is not None:
+        bx0, by0, bx1, by1 = box
         inner &= ((cents[:, 0] >= bx0) & (cents[:, 0] < bx1)
                   & (cents[:, 1] >= by0) & (cents[:, 1] < by1))
+        if pane is None and inner.any():
+            gaps = (x0[inner].min(), y0[inner].min(), w - x1[inner].max(), h - y1[inner].max())
+            at_border = [name for name, gap, across in zip(
+                ("left", "top", "right", "bottom"), gaps, (w, h, w, h))
+                if gap <= EDGE_NEAR * across]
     if keep is not None:
         keep["labels"] = np.where(inner[labels], labels, 0).astype(np.int32)
     areas_px = area[inner] / (s * s)  # back to photo pixels
-    frag: dict[str, Any] = {"count": int(inner.sum())}
+    frag: dict[str, Any] = {"count": int(inner.sum()), "pane_at_border": at_border}
     if len(areas_px):
         q = np.percentile(areas_px, [10, 50, 90])
         frag["area_px2"] = {"p10": float(q[0]), "median": float(q[1]), "p90": float(q[2])}
@@ -139,7 +167,7 @@ def fragment_stats(cm, *, pixel_scale: float | None = None, center=None, keep=No
     # Regions left out (neither crack nor counted, nor a gap between crack pixels).
     left = (free > 0) & ~inner[labels] & (area[labels] >= MIN_REGION_PX2)
     return frag, _dicing(labels, inner, cents, (x0, y0, x1, y1), pixel_scale * s, center, s,
-                         closed, keep, left)
+                         closed, keep, left, None if pane is None else box)
 
 
 def _pane_box(on) -> tuple[int, int, int, int]:
@@ -186,7 +214,17 @@ def _edge_cut(gray, box, on) -> tuple[int, int, int, int]:
     of the eighths; the box is cut at the outermost line scoring EDGE_DIP or more, from the
     photo's border to PANE_FRINGE inside the fragments' box, where the fragments ``on`` cover
     under EDGE_COVER of their median (on plain tables, without that test, the cut fell up to
-    150 px inside the pane, on lines across which the fragments lay as elsewhere)."""
+    150 px inside the pane, on lines across which the fragments lay as elsewhere). Where
+    that line has next to nothing covered outside it (under EDGE_BARE: the photo's border,
+    whose regions are left out), or where there is none, the cut is at the first strong line
+    (EDGE_STEP, 2 EDGE_DIP) with the cover under EDGE_EMPTY on it beyond a covered fringe
+    (rendered panes on a mottled table, held out: 20 in 90 kept some of the table, now 7;
+    the regions at the border, and a light box's edge band lighter than the table, had
+    stopped it at the border). Only the
+    sides where the fragments run to within EDGE_NEAR of the photo's border are looked at:
+    where a bare strip parts them from it, _pane_box has found the edge, and a straight
+    crack line inside the glass was taken for it (rendered panes on a plain table: 11 in 450
+    cut more than 8 px inside, one 121 px)."""
     import cv2
 
     g = cv2.resize(gray.astype(np.float32), None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA)
@@ -205,12 +243,13 @@ def _edge_cut(gray, box, on) -> tuple[int, int, int, int]:
         ra, rb = (fy0, fy1) if across else (fx0, fx1)  # and along it
         outer = lo if side in "LT" else (ww if across else wh) - hi
         n = int(min(a.shape[1] // 2, (outer + PANE_FRINGE * (hi - lo)) / 2))
-        if n < 8:
+        if n < 8 or outer > EDGE_NEAR * o.shape[1]:
             continue
         rows = np.arange(int(0.1 * a.shape[0]), int(0.9 * a.shape[0])).astype(np.float32)
         offs = np.arange(n, dtype=np.float32)
         my = np.repeat(rows[:, None], n, 1)
         score = np.zeros(n, np.float32)
+        step = np.zeros(n, np.float32)  # how much lighter or darker the 6 px in than out
         for b in np.arange(-EDGE_SLOPE, EDGE_SLOPE + 1e-9, 2.0 / len(rows)):
             mx = (offs[None, :] + b * (rows - a.shape[0] / 2)[:, None]).astype(np.float32)
             line = cv2.remap(a, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
@@ -219,6 +258,12 @@ def _edge_cut(gray, box, on) -> tuple[int, int, int, int]:
             light = med - cv2.morphologyEx(med, cv2.MORPH_OPEN, kern)
             score = np.maximum(score, np.maximum(np.percentile(dark, 25, axis=0),
                                                  np.percentile(light, 25, axis=0)))
+            c = np.cumsum(np.pad(med, ((0, 0), (1, 0)), mode="edge"), axis=1)
+            j = np.arange(6, n - 7)
+            diff = np.zeros_like(med)
+            diff[:, j] = ((c[:, j + 7] - c[:, j + 1]) - (c[:, j] - c[:, j - 6])) / 6.0
+            step = np.maximum(step, np.maximum(np.percentile(diff, 25, axis=0),
+                                               np.percentile(-diff, 25, axis=0)))
         score[:3] = 0  # the photo's own border
         peak = ((score >= EDGE_DIP) & (score >= np.r_[0, score[:-1]])
                 & (score >= np.r_[score[1:], 0]))
@@ -226,18 +271,35 @@ def _edge_cut(gray, box, on) -> tuple[int, int, int, int]:
         cover = np.convolve(cover, np.ones(3) / 3, mode="same")
         span = cover[lo:hi] if side in "LT" else cover[o.shape[1] - hi:o.shape[1] - lo]
         typical = float(np.median(span))
-        for i in np.nonzero(peak)[0]:
-            if cover[max(0, 2 * i - 2):2 * i + 4].min() < EDGE_COVER * typical:
-                k = 2 * int(i) + 1  # [working px] from the photo's border
-                if side == "L":
-                    out[0] = max(out[0], k)
-                elif side == "R":
-                    out[2] = min(out[2], ww - k)
-                elif side == "T":
-                    out[1] = max(out[1], k)
-                else:
-                    out[3] = min(out[3], wh - k)
-                break
+        dip = np.array([cover[max(0, 2 * i - 2):2 * i + 4].min() for i in range(n)])
+        cut = None
+        for i in np.nonzero(peak & (dip < EDGE_COVER * typical))[0]:
+            cut = int(i)
+            break
+        if cut is None or cover[:2 * cut].mean() < EDGE_BARE * typical:
+            # No line, or nothing much outside it: the regions that touch the photo's border
+            # are left out, so the cover is low along it, and a mottle line there passes.
+            # Where a covered fringe follows, the pane's edge is the strong line with next to
+            # nothing covered on it beyond that fringe (a light box's edge band can be lighter
+            # than the table, and a dark cloth's as dark as the glass: a step, not a dip).
+            start = 0 if cut is None else cut
+            strong = ((score >= 2 * EDGE_DIP) | (step >= EDGE_STEP)) & (dip < EDGE_EMPTY * typical)
+            for i in np.nonzero(strong)[0]:
+                if i > start + 2 and cover[2 * start:2 * i].mean() >= EDGE_FRINGE * typical:
+                    near = np.arange(i, min(n, i + 4))
+                    cut = int(near[np.argmax(np.maximum(score[near] / (2 * EDGE_DIP),
+                                                        step[near] / EDGE_STEP))])
+                    break
+        if cut is not None:
+            k = 2 * cut + 1  # [working px] from the photo's border
+            if side == "L":
+                out[0] = max(out[0], k)
+            elif side == "R":
+                out[2] = min(out[2], ww - k)
+            elif side == "T":
+                out[1] = max(out[1], k)
+            else:
+                out[3] = min(out[3], wh - k)
     return out[0], out[1], out[2], out[3]
 
 
@@ -278,24 +340,31 @@ def _line_kernels(n: int) -> list[np.ndarray]:
     return [h, h.T.copy(), np.eye(n, dtype=np.uint8), np.fliplr(np.eye(n, dtype=np.uint8)).copy()]
 
 
-def _dicing(labels, inner, cents, boxes, px_per_m, center, s, crack, keep, left) -> dict[str, Any]:
-    """The 50 mm square with the fewest fragments (working px; ``px_per_m`` at working res);
-    what the overlay draws goes into ``keep`` (see fragment_stats) where it is a dict."""
+def _dicing(labels, inner, cents, boxes, px_per_m, center, s, crack, keep, left,
+            pane=None) -> dict[str, Any]:
+    """The 50 mm square with the fewest fragments (working px; ``px_per_m`` at working res),
+    25 mm inside ``pane`` (x0, y0, x1, y1) [working px], or where it is None inside the box
+    around the fragments kept; what the overlay draws goes into ``keep`` (see
+    fragment_stats) where it is a dict."""
     import cv2
 
     h, w = labels.shape
     side = SQUARE_M * px_per_m
     edge = EDGE_EXCLUSION_M * px_per_m
-    # The pane: the box around the inner fragments (the photo's border is not the pane's).
+    # The pane: the one given, or the box around the inner fragments (the photo's border is
+    # not the pane's).
     ys, xs = np.nonzero(inner[labels])
     if len(xs) == 0:
-        return {"count": None, "reason": "no fragments found"}
-    px0, px1 = xs.min() + edge, xs.max() - edge
-    py0, py1 = ys.min() + edge, ys.max() - edge
+        return {"count": None, "reason": "no fragments found"
+                + (" in the pane given" if pane is not None else "")}
+    if pane is None:
+        pane = (float(xs.min()), float(ys.min()), float(xs.max() + 1), float(ys.max() + 1))
+    px0, px1 = pane[0] + edge, pane[2] - 1 - edge
+    py0, py1 = pane[1] + edge, pane[3] - 1 - edge
     if px1 - px0 < side or py1 - py0 < side:
         return {
             "count": None,
-            "reason": f"the pane ({(xs.max() - xs.min()) / px_per_m * 1e3:.0f} mm wide at this "
+            "reason": f"the pane ({(pane[2] - pane[0]) / px_per_m * 1e3:.0f} mm wide at this "
             "scale) has no room for a 50 mm square 25 mm from its edges: check --px-per-mm",
         }
     idx = np.nonzero(inner)[0]
@@ -351,7 +420,7 @@ def _dicing(labels, inner, cents, boxes, px_per_m, center, s, crack, keep, left)
     count = float(whole.sum() + 0.5 * (~whole).sum())
     if keep is not None:
         keep.update(square=(xi0, yi0, xi1, yi1), whole=present[whole], cut=present[~whole],
-                    pane=(int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1),
+                    pane=tuple(int(round(v)) for v in pane),
                     searched=(float(px0), float(py0), float(px1), float(py1)),
                     impact_exclusion=None if imp is None else (imp, IMPACT_EXCLUSION_M * px_per_m))
     return {
@@ -359,7 +428,7 @@ def _dicing(labels, inner, cents, boxes, px_per_m, center, s, crack, keep, left)
         "whole": int(whole.sum()),
         "cut": int((~whole).sum()),
         "square_xywh_px": [float(x / s), float(y / s), float(side / s), float(side / s)],
-        "pane_xyxy_px": [float(v / s) for v in (xs.min(), ys.min(), xs.max() + 1, ys.max() + 1)],
+        "pane_xyxy_px": [float(v / s) for v in pane],
         "rule": "EN 12150-1: fewest fragments in a 50 x 50 mm square, 100 mm from the impact "
         "and 25 mm from the edges; cut fragments count 1/2",
     }
