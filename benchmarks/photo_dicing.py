@@ -14,7 +14,9 @@ smallest region the analysis takes for a fragment; the finest fragments by the i
 few pixels across between crack lines 1-2 px wide) and at least RESOLVED_WIDTH_PX wide (twice
 the area over the perimeter: slivers between two cracks that run side by side photograph as
 one wide crack line); the impact error; how far the pane's box as found (from which the
-25 mm band along its edges is kept out) lies from the true one; seconds per photo. Writes
+25 mm band along its edges is kept out) lies from the true one, how many boxes lie more than
+OFF_PX off, and how many the analysis flags as running to the photo's border
+(``fragments.pane_at_border``, with a warning); seconds per photo. Writes
 benchmarks/results/photo_dicing.json.
 
     .venv/bin/python benchmarks/photo_dicing.py [--photos 30] [--seed0 7990100] [--workers 2]
@@ -52,6 +54,7 @@ PASS_MARK = 40  # EN 12150-1 minimum for 4-12 mm glass
 # there (9 easy photos of 7990100-7990129) the truth came from 55-166 down to 36-78 without
 # them, against 32-64 counted.
 RESOLVED_WIDTH_PX = 1.5
+OFF_PX = 8  # a pane's box found further than this from the true one [px] counts as off
 
 
 def _one(job):
@@ -88,6 +91,7 @@ def _one(job):
             np.hypot(*np.subtract(m.center_xy, truth["center_xy"]))),
         "pane_xyxy_px": dicing.get("pane_xyxy_px"),
         "pane_error_px": _pane_error(dicing.get("pane_xyxy_px"), truth["pane_xywh_px"]),
+        "pane_at_border": frag.get("pane_at_border"),
     }
     return rec
 
@@ -122,6 +126,8 @@ def summarize(records, level):
     rs = [r for r in records if r["level"] == level]
     counted = [r for r in rs if r["count"] is not None and r["truth_count"]]
     rel = [abs(r["count"] - r["truth_count"]) / r["truth_count"] for r in counted]
+    off = [r["pane_error_px"] is not None and r["pane_error_px"] > OFF_PX for r in rs]
+    flagged = [bool(r.get("pane_at_border")) for r in rs]
     return {
         "photos": len(rs),
         "counted": len(counted),
@@ -148,6 +154,12 @@ def summarize(records, level):
         "pane_error_px_median": _median(r["pane_error_px"] for r in rs),
         "pane_error_px_max": max((r["pane_error_px"] for r in rs if r["pane_error_px"] is not None),
                                  default=None),
+        # How many panes' boxes are more than OFF_PX off, how many the analysis flags (the
+        # fragments run to the photo's border: fragments.pane_at_border), and how many of
+        # those off it flags.
+        "pane_off": sum(off),
+        "pane_flagged": sum(flagged),
+        "pane_off_flagged": sum(a and b for a, b in zip(off, flagged)),
         "seconds_median": _median(r["seconds"] for r in rs),
     }
 
@@ -178,7 +190,8 @@ def main():
               f"{fmt(s['fragments_resolved_ratio_median'])}), median area "
               f"{fmt(s['area_ratio_median'])}; impact {fmt(s['center_error_px_median'])} px; "
               f"pane's edges {fmt(s['pane_error_px_median'])} px (max "
-              f"{fmt(s['pane_error_px_max'])}); "
+              f"{fmt(s['pane_error_px_max'])}; {s['pane_off']} over {OFF_PX} px, "
+              f"{s['pane_off_flagged']} of them flagged; {s['pane_flagged']} flagged); "
               f"{fmt(s['seconds_median'])} s")
     name = "photo_dicing" if args.seed0 == SEED0 else f"photo_dicing-seed{args.seed0}"
     if args.table != "plain":
