@@ -56,8 +56,10 @@ EDGE_SLOPE = 0.06
 EDGE_COVER = 0.8
 # It is looked for only on the sides where the fragments run to within EDGE_NEAR of the photo's
 # width or height of its border, as a textured fringe does (the line threshold cuts it up
-# everywhere); a pane on a plain table has a bare strip round it, and is cut by _pane_box.
-EDGE_NEAR = 0.02
+# everywhere, to 1-3 px from the border); a pane on a plain table has a bare strip round it,
+# and is cut by _pane_box (rendered panes leave 1.8% of the photo or more: at 2%, 9 panes in
+# 630 were looked at, and flagged in pane_at_border).
+EDGE_NEAR = 0.012
 # Where the cover outside the line found is under EDGE_BARE of the median (the photo's border,
 # whose regions are left out), the edge is looked for further in: a line darker or lighter than
 # both sides by 2 EDGE_DIP, or a step of EDGE_STEP from one side to the other, where the cover
