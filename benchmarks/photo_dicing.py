@@ -45,7 +45,8 @@ from glassfrac.photo._tempered import MIN_REGION_PX2 as MIN_AREA_PX2
 # to compare the closing of crack pixels without a direction (session 36), 7990190-7990219 to
 # compare the square kept off regions left out (session 37), 7990250-7990279 to compare the
 # pane's box cut where the fragments' cover falls, and 7990280-7990309 to compare the plain
-# table with the textured one (session 38).
+# table with the textured one (session 38); 7990340-7990369 to compare the crack lines'
+# polarity told by how they hang together (session 40).
 SEED0 = 7_990_100
 LEVELS = ("easy", "medium", "hard")
 PASS_MARK = 40  # EN 12150-1 minimum for 4-12 mm glass

@@ -633,6 +633,39 @@ def test_fragments_are_not_cut_into_strips_along_the_pixel_grid(monkeypatch):
     assert flat <= 3 * tall + 20, (flat, tall)
 
 
+@pytest.mark.parametrize("seed", [7990110, 7990104])
+def test_dicing_cracks_are_told_from_the_glass_between_them(monkeypatch, seed):
+    # Two rendered hard panes, dark cracks on a light box, whose crack maps keep both
+    # polarities: the strips of glass between the cracks are light ridges. On 7990110 most of
+    # the map was light, and the fragments were cut out of the crack lines; on 7990104 the
+    # light ridges' centre lines cut the long fragments in two. In the true fewest-fragments
+    # square they were counted 79 (truth 57) and 61.5 (38.5).
+    from scipy import ndimage
+
+    import glassfrac.photo._tempered as T
+    from glassfrac.photo.synth import render_dicing
+
+    seen = {}
+    lines = T._crack_lines
+    monkeypatch.setattr(T, "_crack_lines", lambda g8: seen.setdefault("lines", lines(g8)))
+    img, t = render_dicing(seed=seed, level="hard")
+    assert t["cracks"] == "dark"
+    m = analyze(img, pixel_scale=t["px_per_mm"] * 1000.0, keep_debug=True)
+    assert seen["lines"][1] is False  # not light
+    labels = m.debug["fragments"]["labels"]
+    assert m.debug["crack_map"].scale == 1.0
+    x, y, side, _ = (int(round(v)) for v in t["dicing_square_xywh_px"])
+    boxes = ndimage.find_objects(labels)
+    count = 0.0
+    for i in np.unique(labels[y:y + side, x:x + side]):
+        if i > 0:
+            rows, cols = boxes[i - 1]
+            whole = min(rows.start - y, cols.start - x, y + side - rows.stop,
+                        x + side - cols.stop) >= 0
+            count += 1.0 if whole else 0.5
+    assert count == pytest.approx(t["dicing_count"], rel=0.3)
+
+
 def _fragment_block(shape, box, cell: int = 10) -> np.ndarray:
     """True on square fragments ``cell`` px apart (a 1 px crack between them) in ``box``
     (x0, y0, x1, y1), the pane of a mask ``shape`` (rows, cols)."""
@@ -735,31 +768,32 @@ def test_the_ground_edge_is_looked_for_beyond_the_fringe_only(seed, level, table
     assert not any("--pane" in w for w in m.warnings)
 
 
-def test_fragments_that_run_to_the_border_are_flagged():
-    # A mottled table whose fringe above the pane is wider than the edge is looked for in
-    # (a fifth of the box): the pane's box takes it in, and the record and a warning say so.
+@pytest.fixture(scope="module")
+def fringed_pane():
+    """A rendered pane on a mottled table whose fringe above the pane is wider than the edge
+    is looked for in (a fifth of the box), analysed with its pixel scale."""
     from glassfrac.photo.synth import render_dicing
 
     img, t = render_dicing(seed=7990309, level="medium", overrides={"table": "textured"})
-    m = analyze(img, pixel_scale=t["px_per_mm"] * 1000.0)
+    return img, t, analyze(img, pixel_scale=t["px_per_mm"] * 1000.0)
+
+
+def test_fragments_that_run_to_the_border_are_flagged(fringed_pane):
+    # The pane's box takes the fringe in, and the record and a warning say so.
+    _, _, m = fringed_pane
     assert "top" in m.fragments["pane_at_border"]
     assert any("run to the photo's" in w and "--pane X0,Y0,X1,Y1" in w for w in m.warnings)
 
 
-def test_a_pane_given_is_where_the_fragments_are_counted():
-    # A pane on a mottled table whose ground edge the analysis does not find (light cracks
-    # on a dark cloth: the box found runs 51 px onto the table). Given, the pane is where the
+def test_a_pane_given_is_where_the_fragments_are_counted(fringed_pane):
+    # Found, the pane's box runs onto the table (the fringe). Given, the pane is where the
     # fragments are kept and the square searched for, 25 mm inside it.
-    from glassfrac.photo.synth import render_dicing
-
-    img, t = render_dicing(seed=964701, level="medium", size=(384, 512),
-                           overrides={"table": "textured"})
+    img, t, found = fringed_pane
     x, y, w, h = t["pane_xywh_px"]
     box = (x, y, x + w, y + h)
     scale = t["px_per_mm"] * 1000.0
-    found = analyze(img, pixel_scale=scale)
     assert not found.pane_given
-    assert np.abs(np.subtract(found.dicing["pane_xyxy_px"], box)).max() > 30  # the table's in
+    assert np.abs(np.subtract(found.dicing["pane_xyxy_px"], box)).max() > 100  # the table's in
     m = analyze(img, pixel_scale=scale, pane=box, keep_debug=True)
     assert m.pane_given and m.to_dict()["pane_given"] is True
     assert np.allclose(m.dicing["pane_xyxy_px"], box)

@@ -1,8 +1,9 @@
 """Tempered glass: fragments between the cracks, their sizes, and the EN 12150-1 dicing count.
 
 Fragments are the connected regions of pixels (4-connected, so a diagonal gap in a crack line
-does not merge two fragments) that are neither on the crack map nor on a local line threshold
-(dark lines, or light ones where most of the crack map is light), after short gaps in the
+does not merge two fragments) that are neither on a local line threshold (dark lines, or
+light ones where those hang together as a network and the dark ones do not: see _crack_lines)
+nor on the crack map's centre lines of that polarity, after short gaps in the
 crack lines are closed along each line's own direction and the regions are cut where two
 fragments meet through a neck (a watershed of the distance to the cracks); those that touch
 the photo's border (the background around the pane, or fragments cut by the frame) are left
@@ -88,18 +89,18 @@ def fragment_stats(cm, *, pixel_scale: float | None = None, center=None, keep=No
     s = cm.scale
     # Dicing cracks are faint hairlines packed a few pixels apart: a local line threshold
     # closes fragment outlines far better than the ridge map made for star cracks, whose mask
-    # is as wide as its filters and would fill the narrow fragments (only its centre lines are
-    # added).
-    g8 = (cm.gray * 255).astype(np.uint8)
-    block = max(15, int(0.02 * max(g8.shape))) | 1
-    # Against a dark background the cracks are light lines: the threshold follows the polarity
-    # most of the crack map has.
-    on = cm.polarity[cm.mask]
-    light = bool(on.size) and float((on > 0).mean()) > 0.5
-    lines = cv2.adaptiveThreshold(g8, 1, cv2.ADAPTIVE_THRESH_GAUSSIAN_C,
-                                  cv2.THRESH_BINARY if light else cv2.THRESH_BINARY_INV,
-                                  block, -4 if light else 4)
-    crack = np.maximum(lines, cm.skeleton.astype(np.uint8))
+    # is as wide as its filters and would fill the narrow fragments. Only the ridge map's
+    # centre lines of the cracks' own polarity are added: between two dark cracks a few pixels
+    # apart the strip of glass is a light ridge at the coarse scales, and where the map keeps
+    # both polarities its centre line cut the long fragments in two along their length (hard
+    # dev panes, seeds 7990100-7990111: 5295 of the 6087 skeleton pixels off the threshold's
+    # lines were of the other polarity). It costs light cracks on a dark cloth over a mottled
+    # table the pane's dark ground edge band, whose centre line had kept the glass's edge
+    # regions apart from the table's (benchmarks/photo_dicing.py --table textured: 25 panes
+    # of 270 more than 8 px off before, 36 after; every box that got worse is of a light-
+    # cracked pane).
+    lines, light = _crack_lines((cm.gray * 255).astype(np.uint8))
+    crack = np.maximum(lines, (cm.skeleton & ((cm.polarity > 0) == light)).astype(np.uint8))
     # Dicing cracks photograph as broken lines: a gap of a pixel or two would merge two
     # fragments. Each crack pixel's gaps are closed along its own direction only (of four),
     # so that two parallel cracks a few pixels apart are not closed across: that would fill
@@ -170,6 +171,37 @@ def fragment_stats(cm, *, pixel_scale: float | None = None, center=None, keep=No
     left = (free > 0) & ~inner[labels] & (area[labels] >= MIN_REGION_PX2)
     return frag, _dicing(labels, inner, cents, (x0, y0, x1, y1), pixel_scale * s, center, s,
                          closed, keep, left, None if pane is None else box)
+
+
+def _crack_lines(g8) -> tuple[np.ndarray, bool]:
+    """The crack lines of ``g8`` (uint8) by a local threshold (1 on them), and whether they
+    are lighter than the glass (against a dark background).
+
+    The polarity is the one whose lines hang together: the crack lines of a broken pane are
+    one network, the glass between them (lighter than its local mean where the cracks are
+    dark) a few thousand separate fragments. So each polarity is thresholded and the one
+    whose largest 8-connected piece holds the greater share of its pixels is kept. On the
+    90 rendered dev panes (seeds 7990100-7990129, three levels) it was right on every one:
+    the crack lines' largest piece held 2-100 % of their pixels, the glass's 0-10 % (2.5
+    times less at least, on a hard pane); on the five real photos 10-22 % against 1-2 %.
+    The share of the crack map's pixels that are light, used before, was wrong on 8 of the
+    30 hard ones: where the map keeps both polarities, the strips of glass between dark
+    cracks are light ridges as many as the cracks, and the fragments were cut out of the
+    crack lines."""
+    import cv2
+
+    block = max(15, int(0.02 * max(g8.shape))) | 1
+    best = None
+    for light in (False, True):
+        lines = cv2.adaptiveThreshold(g8, 1, cv2.ADAPTIVE_THRESH_GAUSSIAN_C,
+                                      cv2.THRESH_BINARY if light else cv2.THRESH_BINARY_INV,
+                                      block, -4 if light else 4)
+        _, _, stats, _ = cv2.connectedComponentsWithStats(lines, connectivity=8)
+        area = stats[1:, cv2.CC_STAT_AREA]
+        share = float(area.max()) / float(area.sum()) if len(area) else 0.0
+        if best is None or share > best[0]:
+            best = (share, lines, light)
+    return best[1], best[2]
 
 
 def _pane_box(on) -> tuple[int, int, int, int]:
